@@ -1,0 +1,4 @@
+# Observe 4 stacked 64x64 RGB frames of the track camera (12x64x64 uint8).
+name: pixels
+frame_stack: 4
+image_size: 64

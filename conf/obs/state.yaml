@@ -1,0 +1,2 @@
+# Observe the 11-d state vector.
+name: state

@@ -1,0 +1,47 @@
+"""``make_env``: the one way the library and scripts build an environment (Hydra ``env`` group)."""
+
+from __future__ import annotations
+
+from torchrl.envs import CatFrames, Compose, RewardSum, StepCounter, TransformedEnv
+
+from dyne_envs.base import EPISODE_STEPS
+from dyne_torchrl.envs.reacher import ReacherEnv
+
+OBSERVATION_KINDS = ("state", "pixels")
+
+
+def make_env(
+    task: str = "reacher_vertical",
+    obs: str = "state",
+    num_envs: int | None = None,
+    seed: int | None = None,
+    device=None,
+    physics_state: bool = False,
+    frame_stack: int = 4,
+    image_size: int = 64,
+    max_episode_steps: int = EPISODE_STEPS,
+) -> TransformedEnv:
+    """A reacher task as a TorchRL ``TransformedEnv``.
+
+    - ``obs="state"``: ``observation`` float32 (11 for Vertical and Turn);
+    - ``obs="pixels"``: ``pixels`` uint8 of ``frame_stack`` RGB frames stacked on the channel axis,
+      (3 * frame_stack, image_size, image_size), by TorchRL's ``CatFrames``. At a reset the stack
+      holds copies of the first frame (the DynE reference instead took 3 random steps to fill it).
+    - always: ``step_count`` with truncation after ``max_episode_steps`` (never termination) and
+      ``episode_reward``.
+    """
+    if obs not in OBSERVATION_KINDS:
+        raise ValueError(f"Unknown obs {obs!r}. Valid values: {', '.join(OBSERVATION_KINDS)}.")
+    base = ReacherEnv(
+        task,
+        num_envs=num_envs,
+        from_pixels=obs == "pixels",
+        physics_state=physics_state,
+        image_size=image_size,
+        seed=seed,
+        device=device,
+    )
+    transforms = [StepCounter(max_steps=max_episode_steps), RewardSum()]
+    if obs == "pixels":
+        transforms.append(CatFrames(N=frame_stack, dim=-3, in_keys=["pixels"]))
+    return TransformedEnv(base, Compose(*transforms))

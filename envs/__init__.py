@@ -1,0 +1,17 @@
+"""The DynE reacher family as dm_control-style tasks (SPEC §1), importable as ``dyne_envs``.
+
+``load(name)`` returns a dm_control ``control.Environment``; importing the package also registers
+``dyne/ReacherVertical-v2``, ``dyne/ReacherTurn-v2`` and ``dyne/ReacherPush-v2`` with gymnasium.
+"""
+
+from dyne_envs._gl import configure_gl_backend
+
+# Must run before mujoco / dm_control are first imported: both read MUJOCO_GL at import time.
+GL_BACKEND = configure_gl_backend()
+
+from dyne_envs.gym_env import register_gymnasium_envs  # noqa: E402
+from dyne_envs.registry import TASKS, TaskEntry, load, make_physics, make_task, task_entry  # noqa: E402
+
+register_gymnasium_envs()
+
+__all__ = ["GL_BACKEND", "TASKS", "TaskEntry", "load", "make_physics", "make_task", "task_entry"]
