@@ -9,9 +9,7 @@
 from __future__ import annotations
 
 import collections
-import functools
 
-import mujoco
 import numpy as np
 
 from dyne_envs import base
@@ -19,14 +17,6 @@ from dyne_envs import base
 
 class Physics(base.ReacherPhysics):
     """ReacherPush physics: the arm, a free box on the floor, and the target."""
-
-    @functools.cached_property
-    def _box_id(self) -> int:
-        return mujoco.mj_name2id(self.model.ptr, mujoco.mjtObj.mjOBJ_BODY, "box0")
-
-    def box_position(self) -> np.ndarray:
-        """World (x, y, z) of the box."""
-        return self.data.xpos[self._box_id]
 
 
 class ReacherPush(base.ReacherTask):
@@ -42,14 +32,15 @@ class ReacherPush(base.ReacherTask):
         physics.data.qpos[:] = qpos
         physics.data.qvel[:] = qvel
 
-    def reward(self, physics: Physics, action: np.ndarray) -> float:
-        box_to_target = np.linalg.norm(physics.box_position() - physics.target_position())
-        finger_to_box = np.linalg.norm(physics.fingertip_position() - physics.box_position())
-        return float(-10.0 * box_to_target - 0.5 * finger_to_box - np.square(action).sum())
+    def reward(self, state: base.Snapshot, action: np.ndarray) -> np.ndarray:
+        box = state.body("box0")
+        push = base.distance(box, state.body("target"))
+        reach = base.distance(state.body("fingertip"), box)
+        return -10.0 * push - 0.5 * reach - base.control_cost(action)
 
-    def get_observation(self, physics: Physics) -> collections.OrderedDict:
-        obs = self.arm_observation(physics)
-        obs["box"] = physics.data.qpos[2:].copy()
-        obs["target"] = physics.target_xz().copy()
-        obs["velocity"] = physics.data.qvel.copy()
+    def observation(self, state: base.Snapshot) -> collections.OrderedDict:
+        obs = self.arm_observation(state)
+        obs["box"] = state.qpos[:, 2:]
+        obs["target"] = state.target_xz
+        obs["velocity"] = state.qvel
         return obs

@@ -10,9 +10,7 @@
 from __future__ import annotations
 
 import collections
-import functools
 
-import mujoco
 import numpy as np
 
 from dyne_envs import base
@@ -23,18 +21,6 @@ TARGET_RADIUS = 0.15
 
 class Physics(base.ReacherPhysics):
     """ReacherTurn physics: the arm, the spinner with its ``tip`` site, and the target."""
-
-    @functools.cached_property
-    def _tip_id(self) -> int:
-        return mujoco.mj_name2id(self.model.ptr, mujoco.mjtObj.mjOBJ_SITE, "tip")
-
-    def tip_position(self) -> np.ndarray:
-        """World (x, y, z) of the spinner's tip site."""
-        return self.data.site_xpos[self._tip_id]
-
-    def tip_to_target(self) -> np.ndarray:
-        """Vector from the target to the spinner tip (3,)."""
-        return self.tip_position() - self.target_position()
 
 
 class ReacherTurn(base.ReacherTask):
@@ -50,13 +36,13 @@ class ReacherTurn(base.ReacherTask):
         physics.data.qpos[:] = qpos
         physics.data.qvel[:] = qvel
 
-    def reward(self, physics: Physics, action: np.ndarray) -> float:
-        distance = np.linalg.norm(physics.tip_to_target())
-        return float(-10.0 * distance - 0.5 * np.square(action).sum())
+    def reward(self, state: base.Snapshot, action: np.ndarray) -> np.ndarray:
+        reach = base.distance(state.site("tip"), state.body("target"))
+        return -10.0 * reach - 0.5 * base.control_cost(action)
 
-    def get_observation(self, physics: Physics) -> collections.OrderedDict:
-        obs = self.arm_observation(physics)
-        obs["target"] = physics.target_xz().copy()
-        obs["velocity"] = physics.data.qvel.copy()
-        obs["tip"] = physics.tip_position()[[0, 2]]
+    def observation(self, state: base.Snapshot) -> collections.OrderedDict:
+        obs = self.arm_observation(state)
+        obs["target"] = state.target_xz
+        obs["velocity"] = state.qvel
+        obs["tip"] = state.site("tip")[:, [0, 2]]
         return obs

@@ -30,13 +30,13 @@ class ReacherVertical(base.ReacherTask):
         physics.data.qpos[:] = qpos
         physics.data.qvel[:] = base.uniform_qvel(self.random, physics.model.nv)
 
-    def reward(self, physics: Physics, action: np.ndarray) -> float:
-        distance = np.linalg.norm(physics.fingertip_to_target())
-        return float(-distance - np.square(action).sum())
+    def reward(self, state: base.Snapshot, action: np.ndarray) -> np.ndarray:
+        reach = base.distance(state.body("fingertip"), state.body("target"))
+        return -reach - base.control_cost(action)
 
-    def get_observation(self, physics: Physics) -> collections.OrderedDict:
-        obs = self.arm_observation(physics)
-        obs["target"] = physics.target_xz().copy()
-        obs["velocity"] = physics.data.qvel.copy()
-        obs["to_target"] = physics.fingertip_to_target()
+    def observation(self, state: base.Snapshot) -> collections.OrderedDict:
+        obs = self.arm_observation(state)
+        obs["target"] = state.target_xz
+        obs["velocity"] = state.qvel
+        obs["to_target"] = state.body("fingertip") - state.body("target")
         return obs

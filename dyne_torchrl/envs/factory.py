@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from torchrl.envs import CatFrames, Compose, RewardSum, StepCounter, TransformedEnv
+from torchrl.envs import CatFrames, Compose, TransformedEnv
 
 from dyne_envs.base import EPISODE_STEPS
 from dyne_torchrl.envs.reacher import ReacherEnv
@@ -28,7 +28,8 @@ def make_env(
       (3 * frame_stack, image_size, image_size), by TorchRL's ``CatFrames``. At a reset the stack
       holds copies of the first frame (the DynE reference instead took 3 random steps to fill it).
     - always: ``step_count`` with truncation after ``max_episode_steps`` (never termination) and
-      ``episode_reward``.
+      ``episode_reward``, kept by the base env with the semantics of TorchRL's ``StepCounter`` and
+      ``RewardSum``.
     """
     if obs not in OBSERVATION_KINDS:
         raise ValueError(f"Unknown obs {obs!r}. Valid values: {', '.join(OBSERVATION_KINDS)}.")
@@ -38,10 +39,11 @@ def make_env(
         from_pixels=obs == "pixels",
         physics_state=physics_state,
         image_size=image_size,
+        max_episode_steps=max_episode_steps,
         seed=seed,
         device=device,
     )
-    transforms = [StepCounter(max_steps=max_episode_steps), RewardSum()]
+    transforms = []
     if obs == "pixels":
         transforms.append(CatFrames(N=frame_stack, dim=-3, in_keys=["pixels"]))
     return TransformedEnv(base, Compose(*transforms))

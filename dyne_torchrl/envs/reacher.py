@@ -1,34 +1,39 @@
 """A natively batched TorchRL environment over the reacher tasks of ``dyne_envs``.
 
-One ``ReacherEnv`` steps ``num_envs`` MuJoCo simulations of one task in a loop inside a single
-``EnvBase.step``: TorchRL's per-step overhead (about 0.6 ms here) is paid once per batch instead of
-once per simulation, which is where batching pays on a CPU. The task logic (reset distribution,
-pre-step reward, observation) is the dm_control ``Task`` of ``dyne_envs``, so this env and
-``dyne_envs.load(name)`` compute the same numbers.
+One ``ReacherEnv`` steps ``num_envs`` MuJoCo simulations of one task inside a single
+``EnvBase.step``: TorchRL's per-step overhead is paid once per batch instead of once per
+simulation, which is where batching pays on a CPU. Rewards and observations are the task's own
+vectorized formulas (``dyne_envs``), evaluated on all simulations at once, so this env and
+``dyne_envs.load(name)`` compute the same numbers. Step counting, time-limit truncation and the
+episode return are kept here too (same keys and semantics as TorchRL's ``StepCounter`` and
+``RewardSum``), which saves those transforms' per-step cost.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import mujoco
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Bounded, Composite, Unbounded
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 import dyne_envs
-from dyne_envs.base import FRAME_SKIP
+from dyne_envs.base import EPISODE_STEPS, FRAME_SKIP
 from dyne_envs.rendering import FrameRenderer
 
 
 class ReacherEnv(EnvBase):
     """``num_envs`` copies of one reacher task, batch size ``[num_envs]`` (``[]`` when None).
 
-    Keys: ``observation`` float32 (state tasks), ``pixels`` uint8 (3, H, W) of the ``track``
-    camera (``from_pixels=True``), ``physics_state`` float32 ``qpos ++ qvel`` (optional), ``action``
-    in ``[-1, 1]^nu``, ``reward``, ``done``/``terminated`` (never set: episodes end by the time
-    limit, which ``make_env`` adds as truncation). Actions outside the box are used as given, like
-    the reference: MuJoCo clamps the motor input, the control cost sees the raw value.
+    Keys: ``observation`` float32 (state), ``pixels`` uint8 (3, H, W) of the ``track`` camera
+    (``from_pixels=True``), ``physics_state`` float32 ``qpos ++ qvel`` (optional), ``action`` in
+    ``[-1, 1]^nu``, ``reward``, ``step_count``, ``episode_reward``, and ``done``/``terminated``/
+    ``truncated``: episodes end by truncation after ``max_episode_steps``, never by termination.
+    Actions outside the box are used as given, like the reference: MuJoCo clamps the motor input,
+    the control cost sees the raw value.
     """
 
     batch_locked = True
@@ -40,102 +45,133 @@ class ReacherEnv(EnvBase):
         from_pixels: bool = False,
         physics_state: bool = False,
         image_size: int = 64,
+        max_episode_steps: int = EPISODE_STEPS,
         seed: int | None = None,
         device=None,
     ):
-        batch_size = torch.Size([] if num_envs is None else [num_envs])
-        super().__init__(device=device, batch_size=batch_size)
         if num_envs is not None and num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer or None, got {num_envs}.")
+        super().__init__(
+            device=device, batch_size=torch.Size([] if num_envs is None else [num_envs])
+        )
         self.task_name = dyne_envs.task_entry(task).name
         self.num_envs = 1 if num_envs is None else num_envs
         self.from_pixels = from_pixels
         self.physics_state = physics_state
         self.image_size = image_size
+        self.max_episode_steps = max_episode_steps
         # Each simulation owns its model: resets move the target by editing the model.
         self._physics = [dyne_envs.make_physics(task) for _ in range(self.num_envs)]
         self._tasks = [dyne_envs.make_task(task) for _ in range(self.num_envs)]
+        self._task = self._tasks[0]  # formulas are shared; per-sim tasks keep their RNG streams
         self._models = [p.model.ptr for p in self._physics]
         self._datas = [p.data.ptr for p in self._physics]
         self._renderer = (
             FrameRenderer(self._models[0], image_size, image_size) if from_pixels else None
         )
+        # The batched state of all simulations, refreshed after every step and reset; the reward
+        # of the next step is read from it before the physics moves (pre-step reward, SPEC §1).
+        one = self._physics[0].snapshot()
+        self._state = dataclasses.replace(
+            one,
+            **{
+                name: np.repeat(getattr(one, name), self.num_envs, axis=0)
+                for name in ("qpos", "qvel", "xpos", "site_xpos", "target_xz")
+            },
+        )
+        self._step_count = np.zeros(self.num_envs, dtype=np.int64)
+        self._episode_reward = np.zeros(self.num_envs, dtype=np.float32)
         self._nu = self._models[0].nu
-        self._obs_dim = self._observation(0).shape[0]
-        self._state_dim = self._models[0].nq + self._models[0].nv
         self._make_specs()
         self.set_seed(0 if seed is None else seed)
 
     # -- specs ---------------------------------------------------------------------------------
     def _make_specs(self) -> None:
-        shape = self.batch_size
+        shape, device = self.batch_size, self.device
         observation = {}
         if self.from_pixels:
             size = self.image_size
             observation["pixels"] = Bounded(
-                0, 255, shape=(*shape, 3, size, size), dtype=torch.uint8, device=self.device
+                0, 255, shape=(*shape, 3, size, size), dtype=torch.uint8, device=device
             )
         else:
+            dim = self._observation_array().shape[1]
             observation["observation"] = Unbounded(
-                (*shape, self._obs_dim), dtype=torch.float32, device=self.device
+                (*shape, dim), dtype=torch.float32, device=device
             )
         if self.physics_state:
+            dim = self._state.state_vector().shape[1]
             observation["physics_state"] = Unbounded(
-                (*shape, self._state_dim), dtype=torch.float32, device=self.device
+                (*shape, dim), dtype=torch.float32, device=device
             )
-        self.observation_spec = Composite(observation, shape=shape, device=self.device)
-        self.action_spec = Bounded(
-            -1.0, 1.0, shape=(*shape, self._nu), dtype=torch.float32, device=self.device
+        observation["step_count"] = Bounded(
+            0, self.max_episode_steps, shape=(*shape, 1), dtype=torch.int64, device=device
         )
-        self.reward_spec = Unbounded((*shape, 1), dtype=torch.float32, device=self.device)
+        observation["episode_reward"] = Unbounded((*shape, 1), dtype=torch.float32, device=device)
+        self.observation_spec = Composite(observation, shape=shape, device=device)
+        self.action_spec = Bounded(
+            -1.0, 1.0, shape=(*shape, self._nu), dtype=torch.float32, device=device
+        )
+        self.reward_spec = Unbounded((*shape, 1), dtype=torch.float32, device=device)
+        flag = Categorical(2, shape=(*shape, 1), dtype=torch.bool, device=device)
+        self.done_spec = Composite(
+            done=flag, terminated=flag.clone(), truncated=flag.clone(), shape=shape, device=device
+        )
 
     # -- simulation ----------------------------------------------------------------------------
-    def _observation(self, i: int) -> np.ndarray:
-        return np.concatenate(list(self._tasks[i].get_observation(self._physics[i]).values()))
+    def _refresh(self, i: int) -> None:
+        """Copy simulation ``i``'s kinematics into row ``i`` of the batched snapshot."""
+        data, state = self._datas[i], self._state
+        state.qpos[i] = data.qpos
+        state.qvel[i] = data.qvel
+        state.xpos[i] = data.xpos
+        state.site_xpos[i] = data.site_xpos
 
-    def _observe(self, indices) -> dict[str, np.ndarray]:
-        """Observations of the simulations in ``indices`` as batched numpy arrays."""
+    def _advance(self, action: np.ndarray) -> None:
+        for i, data in enumerate(self._datas):
+            data.ctrl[:] = action[i]
+            # dm_control's Physics.step for RK4 is mj_step followed by mj_step1 (so positions
+            # and the camera match the new state); calling them directly saves ~18 us per step.
+            mujoco.mj_step(self._models[i], data, FRAME_SKIP)
+            mujoco.mj_step1(self._models[i], data)
+            self._refresh(i)
+
+    def _observation_array(self) -> np.ndarray:
+        parts = self._task.observation(self._state).values()
+        return np.concatenate(list(parts), axis=1, dtype=np.float32)
+
+    def _observe(self, reward: np.ndarray | None = None) -> TensorDict:
+        """The current observation of every simulation (and ``reward``), batched."""
         out = {}
         if self.from_pixels:
             size = self.image_size
-            frames = np.empty((len(indices), size, size, 3), dtype=np.uint8)
-            for row, i in enumerate(indices):
-                self._renderer.render(self._datas[i], out=frames[row])
-            out["pixels"] = frames.transpose(0, 3, 1, 2)
+            frames = np.empty((self.num_envs, size, size, 3), dtype=np.uint8)
+            for i, data in enumerate(self._datas):
+                self._renderer.render(data, out=frames[i])
+            out["pixels"] = torch.from_numpy(frames).permute(0, 3, 1, 2).contiguous()
         else:
-            out["observation"] = np.stack([self._observation(i) for i in indices])
+            out["observation"] = self._checked(self._observation_array(), "observation")
         if self.physics_state:
-            out["physics_state"] = np.stack([self._physics[i].state_vector() for i in indices])
-        return out
-
-    def _to_tensordict(self, arrays: dict[str, np.ndarray]) -> TensorDict:
-        tensors = {}
-        for key, value in arrays.items():
-            tensor = torch.from_numpy(np.ascontiguousarray(value))
-            if tensor.dtype == torch.float64:
-                tensor = tensor.to(torch.float32)
-            tensors[key] = tensor.reshape(*self.batch_size, *tensor.shape[1:])
-        return TensorDict(tensors, batch_size=self.batch_size).to(self.device)
+            state = self._state.state_vector().astype(np.float32)
+            out["physics_state"] = self._checked(state, "physics_state")
+        if reward is not None:
+            out["reward"] = torch.from_numpy(reward)[:, None]
+        out["step_count"] = torch.from_numpy(self._step_count.copy())[:, None]
+        out["episode_reward"] = torch.from_numpy(self._episode_reward.copy())[:, None]
+        truncated = out["step_count"] >= self.max_episode_steps
+        out["done"], out["truncated"] = truncated, truncated.clone()
+        out["terminated"] = torch.zeros_like(truncated)
+        if not self.batch_size:  # a single env has no batch dimension
+            out = {key: value[0] for key, value in out.items()}
+        return TensorDict(out, batch_size=self.batch_size, device=self.device)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = self._validated_action(tensordict.get("action"))
-        rewards = np.empty(self.num_envs, dtype=np.float32)
-        for i in range(self.num_envs):
-            task, physics = self._tasks[i], self._physics[i]
-            task.before_step(action[i], physics)
-            rewards[i] = task.get_reward(physics)
-            # dm_control's Physics.step for RK4 is mj_step followed by mj_step1 (so positions
-            # and the camera match the new state); calling them directly saves ~18 us per step.
-            mujoco.mj_step(self._models[i], self._datas[i], FRAME_SKIP)
-            mujoco.mj_step1(self._models[i], self._datas[i])
-        arrays = self._observe(range(self.num_envs))
-        self._check_finite(arrays)
-        arrays["reward"] = rewards[:, None]
-        out = self._to_tensordict(arrays)
-        done = torch.zeros((*self.batch_size, 1), dtype=torch.bool, device=self.device)
-        out.set("done", done)
-        out.set("terminated", done.clone())
-        return out
+        reward = self._task.reward(self._state, action).astype(np.float32)
+        self._advance(action)
+        self._step_count += 1
+        self._episode_reward += reward
+        return self._observe(reward)
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         reset = None if tensordict is None else tensordict.get("_reset", None)
@@ -146,14 +182,14 @@ class ReacherEnv(EnvBase):
         for i in indices:
             with self._physics[i].reset_context():
                 self._tasks[i].initialize_episode(self._physics[i])
+            self._refresh(i)
+            self._state.target_xz[i] = self._physics[i].target_xz()
+            self._step_count[i] = 0
+            self._episode_reward[i] = 0.0
         # Entries of environments that were not reset are returned unchanged (current state).
-        out = self._to_tensordict(self._observe(range(self.num_envs)))
-        done = torch.zeros((*self.batch_size, 1), dtype=torch.bool, device=self.device)
-        out.set("done", done)
-        out.set("terminated", done.clone())
-        return out
+        return self._observe()
 
-    def _validated_action(self, action: torch.Tensor) -> np.ndarray:
+    def _validated_action(self, action: torch.Tensor | None) -> np.ndarray:
         expected = (*self.batch_size, self._nu)
         if action is None or tuple(action.shape) != expected:
             shape = None if action is None else tuple(action.shape)
@@ -169,13 +205,13 @@ class ReacherEnv(EnvBase):
             )
         return array
 
-    def _check_finite(self, arrays: dict[str, np.ndarray]) -> None:
-        for key in ("observation", "physics_state"):
-            if key in arrays and not np.isfinite(arrays[key]).all():
-                raise RuntimeError(
-                    f"{self.task_name}: the simulation diverged ({key} is not finite). Reset the "
-                    "environment; if it recurs, the actions are probably far outside [-1, 1]."
-                )
+    def _checked(self, array: np.ndarray, key: str) -> torch.Tensor:
+        if not np.isfinite(array).all():
+            raise RuntimeError(
+                f"{self.task_name}: the simulation diverged ({key} is not finite). Reset the "
+                "environment; if it recurs, the actions are probably far outside [-1, 1]."
+            )
+        return torch.from_numpy(array)
 
     def _set_seed(self, seed: int | None) -> None:
         # Independent streams per simulation; the same seed gives the same batch of episodes.
@@ -183,10 +219,9 @@ class ReacherEnv(EnvBase):
         for task, child in zip(self._tasks, children, strict=True):
             task.random.seed(child.generate_state(1)[0])
 
-    # -- access for tools (rendering videos, fidelity checks) ---------------------------------
     @property
     def physics(self) -> list:
-        """The dm_control ``Physics`` of each simulation."""
+        """The dm_control ``Physics`` of each simulation (for videos and fidelity checks)."""
         return self._physics
 
     def close(self, *, raise_if_closed: bool = True) -> None:
