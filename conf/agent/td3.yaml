@@ -1,0 +1,16 @@
+# TD3 on raw actions, with the same networks, noise, optimizers and schedule as DynE-TD3.
+name: td3
+hidden: [400, 300]
+lr_actor: 1.0e-3
+lr_critic: 1.0e-3
+batch_size: 100
+gamma: 0.99
+tau: 0.005
+policy_delay: 2
+exploration_noise: 0.1
+policy_noise: 0.2
+noise_clip: 0.5
+loss_function: l2
+buffer_size: 1000000
+frames_per_batch: 100
+utd_ratio: 1.0

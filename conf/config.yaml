@@ -1,0 +1,30 @@
+# DynE-TD3 and TD3 on the DynE reacher tasks (SPEC §5):
+#   python sota_scripts/dyne_td3.py env=reacher_turn iso=harmonic
+#   python sota_scripts/dyne_td3.py -m seed=0,1,2 iso=none,iso,log,harmonic
+defaults:
+  - env: reacher_vertical
+  - obs: state
+  - agent: dyne_td3
+  - iso: none
+  - embedding: default
+  - logger: csv
+  - _self_
+
+seed: 0
+total_steps: 50000    # raw env steps
+eval_every: 1000      # raw env steps between evaluations (and checkpoints)
+eval_episodes: 10     # deterministic episodes per evaluation
+device: auto          # auto: cuda when present, else cpu
+resume: false         # continue the run in hydra.run.dir from its last checkpoint
+video: false          # write an mp4 of the final policy into the run directory
+# Datasets and trained embeddings are cached here, keyed by the settings that determine them.
+cache_dir: ${oc.env:DYNE_CACHE,${hydra:runtime.cwd}/.dyne_cache}
+
+hydra:
+  run:
+    dir: outputs/${env.name}/${obs.name}/${hydra:runtime.choices.agent}/iso-${hydra:runtime.choices.iso}/seed${seed}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${env.name}/${obs.name}/${hydra:runtime.choices.agent}/iso-${hydra:runtime.choices.iso}/seed${seed}
+  job:
+    chdir: false

@@ -1,0 +1,2 @@
+# TorchRL's CSVLogger: scalars under <run dir>/logs (works offline).
+backend: csv

@@ -1,0 +1,2 @@
+# TensorBoard event files under <run dir>/logs: tensorboard --logdir outputs
+backend: tensorboard

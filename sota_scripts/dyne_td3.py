@@ -1,0 +1,176 @@
+"""DynE-TD3 and TD3 on the DynE reacher tasks (SPEC §5), end to end.
+
+    python sota_scripts/dyne_td3.py                                  # DynE-TD3, ReacherVertical
+    python sota_scripts/dyne_td3.py env=reacher_turn iso=harmonic    # iso-harmonic-TD3
+    python sota_scripts/dyne_td3.py agent=td3                        # TD3 on raw actions
+    python sota_scripts/dyne_td3.py -m seed=0,1,2 iso=none,iso,log   # a sweep
+
+DynE-TD3 first trains (or reuses from ``cache_dir``) the action embedding and decoder of its
+config, then trains the agent, evaluating every ``eval_every`` raw env steps with
+``eval_episodes`` deterministic episodes; ``eval.csv`` in the run directory holds the curve.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+
+import hydra
+import torch
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig
+from torchrl.collectors import Collector
+from tqdm import tqdm
+
+from dyne_torchrl.builders import (
+    check_agent,
+    frozen,
+    make_agent,
+    make_optimizers,
+    make_replay_buffer,
+    make_rl_env,
+    resolve_device,
+)
+from dyne_torchrl.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint
+from dyne_torchrl.embedding_training import EmbeddingConfig, train_or_load_embedding
+from dyne_torchrl.training import (
+    check_finite,
+    evaluate,
+    log_metrics,
+    make_logger,
+    make_update,
+    record_video,
+)
+
+log = logging.getLogger("dyne_td3")
+EVAL_SEED = 10_000  # evaluation episodes use their own seeds, fixed per evaluation step
+
+
+@hydra.main(config_path="../conf", config_name="config", version_base=None)
+def main(cfg: DictConfig) -> float:
+    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    device = resolve_device(cfg.device)
+    agent_name = check_agent(cfg)
+    if (run_dir / CHECKPOINT).exists() and not cfg.resume:
+        raise FileExistsError(
+            f"{run_dir} already holds a checkpoint. Pass resume=true to continue that run, or "
+            "choose another directory with hydra.run.dir=..."
+        )
+    torch.manual_seed(cfg.seed)
+    timings = {}
+
+    # Embedding and decoder (DynE-TD3 only), trained once per config and cached.
+    start = time.perf_counter()
+    decoder = None
+    if agent_name == "dyne_td3":
+        embedding = train_or_load_embedding(EmbeddingConfig.from_hydra(cfg), cfg.cache_dir, device)
+        decoder = frozen(embedding.decoder)
+    timings["time/embedding_s"] = time.perf_counter() - start
+
+    train_env = make_rl_env(cfg, decoder, seed=cfg.seed)
+    eval_env = make_rl_env(cfg, decoder, num_envs=cfg.eval_episodes, seed=EVAL_SEED)
+    agent = make_agent(cfg, train_env, decoder)
+    agent.loss.to(device)
+    replay_buffer = make_replay_buffer(cfg, device)
+    critic_optimizer, actor_optimizer = make_optimizers(cfg, agent.loss)
+    update = make_update(
+        agent.loss, critic_optimizer, actor_optimizer, agent.target_updater, cfg.agent.policy_delay
+    )
+    logger = make_logger(cfg, run_dir, f"{cfg.env.name}-{agent_name}-seed{cfg.seed}")
+
+    steps, updates, history = 0, 0, []
+    state = load_checkpoint(run_dir, replay_buffer, device) if cfg.resume else None
+    if state is not None:
+        agent.loss.load_state_dict(state["loss"])
+        critic_optimizer.load_state_dict(state["critic_optimizer"])
+        actor_optimizer.load_state_dict(state["actor_optimizer"])
+        torch.set_rng_state(state["rng"])
+        steps, updates = int(state["steps"]), int(state["updates"])
+        history = [(int(s), float(r)) for s, r in state["eval_history"]]
+        log.info("Resumed %s at step %d", run_dir, steps)
+
+    def evaluate_and_checkpoint() -> float:
+        eval_env.set_seed(EVAL_SEED + steps)
+        value = evaluate(agent.policy, eval_env, cfg.env.max_episode_steps)
+        history.append((steps, value))
+        save_checkpoint(
+            run_dir,
+            {
+                "loss": agent.loss.state_dict(),
+                "critic_optimizer": critic_optimizer.state_dict(),
+                "actor_optimizer": actor_optimizer.state_dict(),
+                "rng": torch.get_rng_state(),
+                "steps": steps,
+                "updates": updates,
+                "eval_history": history,
+            },
+            replay_buffer,
+        )
+        log_metrics(logger, {"eval/return": value}, steps)
+        return value
+
+    if not history:
+        evaluate_and_checkpoint()  # the untrained policy, as the reference does
+    last_eval = history[-1][1]
+    remaining = max(0, cfg.total_steps - steps)
+    frames_per_batch = cfg.agent.frames_per_batch
+    if remaining:
+        # A resumed run starts a fresh episode; reseeding keeps it reproducible.
+        train_env.set_seed(cfg.seed + steps)
+        collector = Collector(
+            train_env,
+            agent.exploration_policy,
+            frames_per_batch=frames_per_batch,
+            total_frames=-(-remaining // frames_per_batch) * frames_per_batch,
+            device=device,
+        )
+        progress = tqdm(total=cfg.total_steps, initial=steps, desc=agent_name, unit="step")
+        start, start_steps = time.perf_counter(), steps
+        for batch in collector:
+            steps += batch.numel()
+            metrics = {}
+            episode_return = ended_episode_return(batch)
+            if episode_return is not None:
+                metrics["train/episode_reward"] = episode_return
+            stored = batch if agent.plan_returns is None else agent.plan_returns(batch)
+            if stored is not None:
+                replay_buffer.extend(stored.reshape(-1).select(*agent.stored_keys))
+            for _ in range(int(batch.numel() * cfg.agent.utd_ratio)):
+                if len(replay_buffer) < cfg.agent.batch_size:
+                    break
+                out = update(replay_buffer.sample().to(device), updates)
+                updates += 1
+            if updates:
+                metrics.update({f"train/{k}": float(v) for k, v in out.items()})
+            check_finite(metrics, steps)
+            rate = (steps - start_steps) / (time.perf_counter() - start)
+            metrics["time/steps_per_s"] = rate
+            log_metrics(logger, metrics, steps)
+            if steps // cfg.eval_every > (steps - batch.numel()) // cfg.eval_every:
+                last_eval = evaluate_and_checkpoint()
+            progress.update(batch.numel())
+            progress.set_postfix(steps_per_s=f"{rate:.0f}", eval_return=f"{last_eval:.1f}")
+        progress.close()
+        collector.shutdown()
+        if history[-1][0] != steps:
+            last_eval = evaluate_and_checkpoint()
+        timings["time/training_s"] = time.perf_counter() - start
+    log_metrics(logger, timings, steps)
+    if cfg.video:
+        video_env = make_rl_env(cfg, decoder, seed=EVAL_SEED)
+        record_video(agent.policy, video_env, run_dir / "final.mp4", cfg.env.max_episode_steps)
+    log.info("Final evaluation return %.2f at step %d (%s)", last_eval, steps, run_dir)
+    return last_eval
+
+
+def ended_episode_return(batch) -> float | None:
+    """Mean return of the episodes that ended in ``batch`` (a raw collector batch)."""
+    ended = batch["next", "done"].squeeze(-1)
+    if not ended.any():
+        return None
+    return float(batch["next", "episode_reward"][ended].mean())
+
+
+if __name__ == "__main__":
+    main()
