@@ -42,7 +42,7 @@ def check_agent(cfg: DictConfig) -> str:
 
 
 def make_rl_env(cfg: DictConfig, decoder=None, num_envs: int | None = None, seed: int = 0):
-    """The task env of ``cfg.env``/``cfg.obs``, with the plan state when acting through a decoder."""
+    """The env of ``cfg.env`` and ``cfg.obs``, with the plan state when acting via a decoder."""
     env = make_env(
         cfg.env.name,
         obs=cfg.obs.name,

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import ClassVar, Literal
 
-import torch
 from tensordict import NestedKey, TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule
 from torch.nn import functional as F
@@ -59,7 +58,12 @@ class DecoderLoss(LossModule):
 
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
-    out_keys = ["loss_reconstruction", "loss_norm", "latent_error", "action_norm"]
+    out_keys: ClassVar[list[str]] = [
+        "loss_reconstruction",
+        "loss_norm",
+        "latent_error",
+        "action_norm",
+    ]
     _schedulable_buffers = frozenset({"eta"})
 
     action_decoder: ActionDecoder
@@ -103,7 +107,9 @@ class DecoderLoss(LossModule):
         td = self.action_decoder(tensordict.select(*self.action_decoder.in_keys))
         decoded = td.get(self.action_decoder.out_keys[0])
         td.set(self.encoder_mean.in_keys[0], decoded)
-        reencoded = self.action_decoder.whiten(self.encoder_mean(td).get(self.encoder_mean.out_keys[0]))
+        reencoded = self.action_decoder.whiten(
+            self.encoder_mean(td).get(self.encoder_mean.out_keys[0])
+        )
         step_norm = decoded.norm(dim=-1)
         if self.norm == "reference":
             norm = step_norm.sum()

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
-import torch
 from tensordict import NestedKey, TensorDict, TensorDictBase
 from torchrl.objectives import LossModule
 
@@ -59,7 +59,7 @@ class DynELoss(LossModule):
 
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
-    out_keys = ["loss_prediction", "loss_kl", "prediction_mse", "kl"]
+    out_keys: ClassVar[list[str]] = ["loss_prediction", "loss_kl", "prediction_mse", "kl"]
     _schedulable_buffers = frozenset({"alpha"})
 
     action_encoder: ActionEncoder
