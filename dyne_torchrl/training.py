@@ -9,7 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import torch
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import SoftUpdate, TD3Loss
@@ -90,7 +90,7 @@ def make_logger(cfg: DictConfig, run_dir: Path, experiment: str):
         offline=cfg.logger.mode != "online",
         save_dir=str(run_dir),
         project=cfg.logger.project,
-        config=dict(cfg),
+        config=OmegaConf.to_container(cfg, resolve=True),
     )
 
 

@@ -49,7 +49,11 @@ EVAL_SEED = 10_000  # evaluation episodes use their own seeds, fixed per evaluat
 
 @hydra.main(config_path="../conf", config_name="config", version_base=None)
 def main(cfg: DictConfig) -> float:
-    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    return run(cfg, Path(HydraConfig.get().runtime.output_dir))
+
+
+def run(cfg: DictConfig, run_dir: Path) -> float:
+    """Train the agent of ``cfg`` with outputs in ``run_dir``; return the last eval return."""
     device = resolve_device(cfg.device)
     agent_name = check_agent(cfg)
     if (run_dir / CHECKPOINT).exists() and not cfg.resume:

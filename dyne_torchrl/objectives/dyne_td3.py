@@ -65,6 +65,7 @@ class PlanReturns:
     def _split(self, row: TensorDictBase):
         plan_step = row.get(self.plan_step_key).reshape(-1)
         end = (plan_step == self.k - 1) | row.get(("next", "done")).reshape(-1)
+        end[:-1] |= plan_step[1:] == 0  # a new plan started, e.g. after a replan
         if not end.any():
             return None, row
         last = int(torch.nonzero(end).max())

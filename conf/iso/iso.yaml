@@ -1,0 +1,8 @@
+# iso (seed eq. 11): sum_i (lambda_i - 1)^2.
+# target: which map is regularized: decoder (eq. 10), encoder (eq. 8, on the encoder mean) or both.
+# Coefficients are the seed's Table 1 (nu_d, nu_e); sampling: data | mixup | box.
+kind: iso
+target: decoder
+decoder_coeff: 1.0e-4
+encoder_coeff: 1.0e-3
+sampling: data

@@ -1,0 +1,8 @@
+# iso-log (seed eq. 12): sum_i log^2 lambda_i.
+# target: which map is regularized: decoder (eq. 10), encoder (eq. 8, on the encoder mean) or both.
+# Coefficients are the seed's Table 1 (nu_d, nu_e); sampling: data | mixup | box.
+kind: log
+target: decoder
+decoder_coeff: 1.0e-4
+encoder_coeff: 1.0e-3
+sampling: data

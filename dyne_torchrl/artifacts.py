@@ -1,0 +1,134 @@
+"""A content-addressed cache for datasets and trained models.
+
+An artifact is a directory ``<cache_dir>/<kind>-<hash>``, where ``hash`` is a digest of the
+``key``: a JSON-able mapping of everything that determines the artifact's content. The directory
+holds a ``manifest.json`` (kind and key, written last) next to the artifact's own files.
+
+- Builds are atomic: the content is written to a temporary sibling directory which is renamed
+  into place once complete, so a crashed build never leaves a half-written artifact behind.
+- Builds are exclusive: an advisory file lock serializes concurrent builders of the same
+  artifact (e.g. the jobs of a Hydra multirun), and the later ones reuse the first one's result.
+- Reuse is checked: the manifest of an existing artifact must match the expected key, and a
+  failure to read it is reported as an :class:`ArtifactError` naming the directory and the fix.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import hashlib
+import json
+import logging
+import os
+import shutil
+import uuid
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, TypeVar
+
+logger = logging.getLogger(__name__)
+
+T = TypeVar("T")
+
+MANIFEST = "manifest.json"
+
+
+class ArtifactError(RuntimeError):
+    """A cached artifact is incomplete, corrupt, or was made for other settings."""
+
+
+def config_hash(key: Mapping[str, Any]) -> str:
+    """A short, stable digest of a JSON-able mapping (order of keys does not matter)."""
+    blob = json.dumps(key, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def artifact_path(cache_dir: str | os.PathLike, kind: str, key: Mapping[str, Any]) -> Path:
+    """Where the artifact of this kind and key lives (whether or not it exists yet)."""
+    return Path(cache_dir) / f"{kind}-{config_hash(key)}"
+
+
+@contextmanager
+def file_lock(path: Path) -> Iterator[None]:
+    """Holds an exclusive advisory lock on ``path`` (created if needed) for the block."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _fix(path: Path) -> str:
+    return f"Delete it to rebuild it from scratch: rm -r '{path}'"
+
+
+def read_manifest(path: Path, kind: str, key: Mapping[str, Any]) -> dict[str, Any]:
+    """Reads ``path``'s manifest and checks it was made for ``kind`` and ``key``."""
+    manifest_file = path / MANIFEST
+    try:
+        manifest = json.loads(manifest_file.read_text())
+    except FileNotFoundError as err:
+        raise ArtifactError(f"{path} has no {MANIFEST}: it is incomplete. {_fix(path)}") from err
+    except (OSError, ValueError) as err:
+        raise ArtifactError(f"{manifest_file} is unreadable ({err}). {_fix(path)}") from err
+    expected = json.loads(json.dumps(dict(key)))
+    if manifest.get("kind") != kind or manifest.get("key") != expected:
+        found = manifest.get("key")
+        diff = sorted(
+            name
+            for name in set(expected) | set(found or {})
+            if not isinstance(found, dict) or found.get(name) != expected.get(name)
+        )
+        raise ArtifactError(
+            f"{path} was made for other settings than the ones requested "
+            f"(kind {manifest.get('kind')!r} vs {kind!r}; differing entries: {diff}). "
+            f"It must not be reused. {_fix(path)}"
+        )
+    return manifest
+
+
+def build_or_load(
+    cache_dir: str | os.PathLike,
+    kind: str,
+    key: Mapping[str, Any],
+    build: Callable[[Path], Mapping[str, Any] | None],
+    load: Callable[[Path, dict[str, Any]], T],
+) -> T:
+    """Returns ``load(path, manifest)`` for the artifact of ``key``, building it first if absent.
+
+    Args:
+        cache_dir: the cache's root directory.
+        kind: a name for the artifact's type, prefix of its directory name.
+        key: everything that determines the artifact (JSON-able), stored in its manifest.
+        build: writes the artifact's files into the directory it is given; may return a
+            JSON-able mapping of extra information to keep in the manifest under ``"info"``.
+        load: reads the artifact back; any exception it raises becomes an ArtifactError.
+    """
+    path = artifact_path(cache_dir, kind, key)
+    with file_lock(path.with_name(path.name + ".lock")):
+        if path.exists():
+            logger.info("Reusing %s %s", kind, path)
+        else:
+            logger.info("Building %s %s", kind, path)
+            # A hidden sibling on the same filesystem, so that the final rename is atomic.
+            tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
+            tmp.mkdir()
+            try:
+                info = build(tmp)
+                manifest = {"kind": kind, "key": dict(key), "info": dict(info or {})}
+                (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2, sort_keys=True))
+                os.replace(tmp, path)
+            except BaseException:
+                shutil.rmtree(tmp, ignore_errors=True)
+                raise
+    manifest = read_manifest(path, kind, key)
+    try:
+        return load(path, manifest)
+    except ArtifactError:
+        raise
+    except Exception as err:
+        raise ArtifactError(
+            f"{path} could not be loaded ({err!r}): it is corrupt. {_fix(path)}"
+        ) from err

@@ -1,0 +1,302 @@
+"""Riemannian geometry of a map's Jacobian, for isometric regularization (seed eq. 11-13).
+
+Small pure functions of tensors. A map ``f: X -> Y`` between flat spaces of dimensions
+``n_in`` and ``n_out`` is described at a batch of ``N`` points by its Jacobians ``J`` of shape
+``(N, n_out, n_in)``. With a metric ``G`` on X and ``H`` on Y (identity in the paper) the seed
+penalizes the eigenvalues ``lambda_i`` of ``M = J^T H(f(x)) J G^-1``.
+
+For a wide map (``n_in > n_out``, the action encoder mean of eq. 8: 8 -> 2) that ``n_in x n_in``
+matrix has at least ``n_in - n_out`` zero eigenvalues whatever the map is (six of eight for the
+encoder), so ``log 0`` is undefined and eq. 11 adds a constant. Its nonzero spectrum is that of
+the ``n_out x n_out`` matrix ``J G^-1 J^T H``, which is what is regularized for wide maps: its
+eigenvalues are all one exactly when ``f`` is a co-isometry (rows of ``J`` orthonormal for
+identity metrics). Everywhere below ``n = min(n_in, n_out)`` and ``M`` is ``n x n``.
+
+Metrics are ``None`` (identity), a constant SPD matrix ``(d, d)`` or one per point
+``(N, d, d)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+# SELU's constants (Klambauer et al., 2017), as used by torch.nn.SELU.
+_SELU_ALPHA = 1.6732632423543772848170429916717
+_SELU_SCALE = 1.0507009873554804934193349852946
+
+# d act / d z from the pre-activation z and the activation a = act(z), reusing a where it
+# saves work. Branches are blended with a float mask rather than torch.where, whose CPU kernel
+# (forward and backward) costs several times the arithmetic here.
+_ACTIVATION_DERIVATIVES: dict[type[nn.Module], Callable[[Tensor, Tensor, nn.Module], Tensor]] = {
+    nn.ReLU: lambda z, a, m: _positive(z),
+    nn.LeakyReLU: lambda z, a, m: m.negative_slope + (1.0 - m.negative_slope) * _positive(z),
+    nn.ELU: lambda z, a, m: 1.0 + _nonpositive(z) * (a + (m.alpha - 1.0)),
+    nn.CELU: lambda z, a, m: 1.0 + _nonpositive(z) * (a / m.alpha),
+    nn.SELU: lambda z, a, m: (
+        _SELU_SCALE + _nonpositive(z) * (a + _SELU_SCALE * (_SELU_ALPHA - 1.0))
+    ),
+    nn.Tanh: lambda z, a, m: 1.0 - a * a,
+    nn.Sigmoid: lambda z, a, m: a * (1.0 - a),
+    # Softplus is linear above its threshold.
+    nn.Softplus: lambda z, a, m: (
+        torch.sigmoid(z * m.beta) * _nonpositive(z * m.beta - m.threshold)
+        + _positive(z * m.beta - m.threshold)
+    ),
+    nn.SiLU: lambda z, a, m: torch.sigmoid(z) * (1.0 + z - a),
+}
+
+
+def _positive(z: Tensor) -> Tensor:
+    return (z > 0).to(z.dtype)
+
+
+def _nonpositive(z: Tensor) -> Tensor:
+    return (z <= 0).to(z.dtype)
+
+
+def jacobian(
+    func: Callable[[Tensor], Tensor], x: Tensor, *, reverse: bool | None = None
+) -> tuple[Tensor, Tensor]:
+    """Value and Jacobian of ``func`` at each point of a batch, with ``torch.func`` under vmap.
+
+    Args:
+        func: maps one flat point ``(n_in,)`` to a flat output ``(n_out,)``.
+        x: points, ``(N, n_in)``.
+        reverse: reverse mode (``jacrev``, ``n_out`` pulls) instead of forward mode
+            (``jacfwd``, ``n_in`` pushes). ``None`` picks the cheaper one by evaluating
+            ``func`` once on ``x[0]``; ties go to forward mode, which keeps no tape.
+
+    Returns:
+        ``(f(x), J)`` of shapes ``(N, n_out)`` and ``(N, n_out, n_in)``.
+    """
+    if reverse is None:
+        with torch.no_grad():
+            reverse = func(x[0]).numel() < x.shape[-1]
+    jac = torch.func.jacrev if reverse else torch.func.jacfwd
+
+    def value_twice(point: Tensor) -> tuple[Tensor, Tensor]:
+        value = func(point)
+        return value, value
+
+    J, value = torch.func.vmap(jac(value_twice, has_aux=True))(x)
+    return value, J
+
+
+def linear_stack(module: nn.Module) -> list[nn.Module] | None:
+    """The layers of ``module`` if it is a plain stack of ``nn.Linear`` and activations.
+
+    Accepted: an ``nn.Sequential`` (nested ones are unrolled, ``torchrl.modules.MLP`` is one)
+    of ``nn.Linear`` and the elementwise activations of ``_ACTIVATION_DERIVATIVES`` (not in
+    place, since their input is still needed), with an optional ``nn.Flatten`` first and
+    ``nn.Unflatten`` last; those two only reshape one point's event and are dropped, as are
+    ``nn.Identity`` layers. Returns ``None`` for anything else, so that callers fall back to
+    :func:`jacobian`.
+    """
+    if not isinstance(module, nn.Sequential):
+        return None
+    layers = _unroll(module)
+    if layers and isinstance(layers[0], nn.Flatten):
+        layers = layers[1:]
+    if layers and isinstance(layers[-1], nn.Unflatten):
+        layers = layers[:-1]
+    layers = [layer for layer in layers if not isinstance(layer, nn.Identity)]
+    supported = all(
+        isinstance(layer, nn.Linear)
+        or (type(layer) in _ACTIVATION_DERIVATIVES and not getattr(layer, "inplace", False))
+        for layer in layers
+    )
+    if not supported or not any(isinstance(layer, nn.Linear) for layer in layers):
+        return None
+    return layers
+
+
+def _unroll(module: nn.Sequential) -> list[nn.Module]:
+    layers = []
+    for layer in module:
+        layers.extend(_unroll(layer) if isinstance(layer, nn.Sequential) else [layer])
+    return layers
+
+
+def linear_stack_jacobian(
+    layers: list[nn.Module], x: Tensor, *, reverse: bool = False
+) -> tuple[Tensor, Tensor]:
+    """Value and Jacobian of a :func:`linear_stack` at each point, propagated by hand.
+
+    Forward mode carries the primal and the ``n_in`` tangents through the layers together:
+    each ``nn.Linear`` is a single matmul over the stacked rows ``[x; t_1; ...; t_n]`` (the
+    bias goes to the primal row only) and each activation scales the tangents by its
+    derivative at the primal pre-activation. Reverse mode runs the primal pass, keeping each
+    activation's derivative, then pulls the ``n_out`` cotangents back, one matmul per layer.
+    Both are plain differentiable tensor ops, so autograd gives the parameter gradients of
+    any loss of ``J``; they match :func:`jacobian` to float rounding.
+
+    Args:
+        layers: output of :func:`linear_stack`.
+        x: points, ``(N, n_in)``.
+        reverse: pull cotangents (cheaper when ``n_out < n_in``) instead of pushing tangents.
+
+    Returns:
+        ``(f(x), J)`` of shapes ``(N, n_out)`` and ``(N, n_out, n_in)``.
+    """
+    if reverse:
+        return _reverse_mode(layers, x)
+    return _forward_mode(layers, x)
+
+
+def _forward_mode(layers: list[nn.Module], x: Tensor) -> tuple[Tensor, Tensor]:
+    n_in = x.shape[-1]
+    primal = x
+    tangents = torch.eye(n_in, dtype=x.dtype, device=x.device).unsqueeze(1).expand(-1, len(x), -1)
+    for layer in layers:
+        if isinstance(layer, nn.Linear):
+            rows = torch.cat([primal.unsqueeze(0), tangents]) @ layer.weight.mT
+            primal, tangents = rows[0], rows[1:]
+            if layer.bias is not None:
+                primal = primal + layer.bias
+        else:
+            value = layer(primal)
+            tangents = tangents * _ACTIVATION_DERIVATIVES[type(layer)](primal, value, layer)
+            primal = value
+    return primal, tangents.permute(1, 2, 0)
+
+
+def _reverse_mode(layers: list[nn.Module], x: Tensor) -> tuple[Tensor, Tensor]:
+    primal = x
+    pullbacks = []
+    for layer in layers:
+        if isinstance(layer, nn.Linear):
+            primal = F.linear(primal, layer.weight, layer.bias)
+            pullbacks.append(layer.weight)
+        else:
+            value = layer(primal)
+            pullbacks.append(_ACTIVATION_DERIVATIVES[type(layer)](primal, value, layer))
+            primal = value
+    n_out = primal.shape[-1]
+    eye = torch.eye(n_out, dtype=x.dtype, device=x.device)
+    cotangents = eye.unsqueeze(1).expand(-1, len(x), -1)
+    for layer, pullback in zip(reversed(layers), reversed(pullbacks), strict=True):
+        if isinstance(layer, nn.Linear):
+            cotangents = cotangents @ pullback
+        else:
+            cotangents = cotangents * pullback
+    return primal, cotangents.transpose(0, 1)
+
+
+def whitened_jacobian(
+    J: Tensor, metric_in: Tensor | None = None, metric_out: Tensor | None = None
+) -> Tensor:
+    """``L_H^T J L_G^-T`` with Cholesky factors ``H = L_H L_H^T`` and ``G = L_G L_G^T``.
+
+    Its Gram matrices carry the spectrum of eq. 11-13: ``Jw^T Jw = L_G^-1 J^T H J L_G^-T`` is
+    similar to ``J^T H J G^-1`` and ``Jw Jw^T = L_H^T J G^-1 J^T L_H`` to ``J G^-1 J^T H``,
+    and both are symmetric whatever ``G`` and ``H`` are (``J^T H J G^-1`` itself is not, unless
+    ``G`` commutes with it). With identity metrics it is ``J`` itself.
+
+    Args:
+        J: Jacobians, ``(N, n_out, n_in)``.
+        metric_in: ``G`` on the input space, ``(n_in, n_in)`` or ``(N, n_in, n_in)``.
+        metric_out: ``H`` on the output space at ``f(x)``, ``(n_out, n_out)`` or
+            ``(N, n_out, n_out)``.
+    """
+    if metric_out is not None:
+        J = torch.linalg.cholesky(metric_out).mT @ J
+    if metric_in is not None:
+        # X L_G^T = J, with L_G^T upper triangular.
+        J = torch.linalg.solve_triangular(
+            torch.linalg.cholesky(metric_in).mT, J, upper=True, left=False
+        )
+    return J
+
+
+def pullback_matrix(
+    J: Tensor, metric_in: Tensor | None = None, metric_out: Tensor | None = None
+) -> Tensor:
+    """The ``n x n`` matrix of eq. 11-13, ``n = min(n_in, n_out)``, in symmetric form.
+
+    Similar to ``M = J^T H J G^-1`` for a tall map (``n_in <= n_out``, the action decoder of
+    eq. 10) and to ``J G^-1 J^T H`` for a wide one (the encoder mean of eq. 8); see
+    :func:`whitened_jacobian`. Returns ``(N, n, n)``, symmetric positive semi-definite.
+    """
+    Jw = whitened_jacobian(J, metric_in, metric_out)
+    return Jw.mT @ Jw if J.shape[-1] <= J.shape[-2] else Jw @ Jw.mT
+
+
+def pullback_eigenvalues(
+    J: Tensor, metric_in: Tensor | None = None, metric_out: Tensor | None = None
+) -> Tensor:
+    """Eigenvalues ``lambda`` of :func:`pullback_matrix`, ``(N, n)``, in descending order.
+
+    Computed as the squared singular values of :func:`whitened_jacobian` rather than by an
+    eigensolver on ``M``: forming ``M`` squares the condition number, so in float32 the small
+    eigenvalues of a nearly rank-deficient ``J`` drown in rounding (and can come out negative),
+    while ``svdvals`` resolves them. Its gradient stays finite at repeated eigenvalues
+    (``M = c I``), where an eigenvector-based formula would divide by their gap.
+    """
+    return torch.linalg.svdvals(whitened_jacobian(J, metric_in, metric_out)).square()
+
+
+def _trace(M: Tensor) -> Tensor:
+    return M.diagonal(dim1=-2, dim2=-1).sum(-1)
+
+
+def _trace_of_square(M: Tensor) -> Tensor:
+    # Tr(M M) = sum_ij M_ij M_ji = sum_i lambda_i^2 for any square M, symmetric or not.
+    return (M * M.mT).sum((-2, -1))
+
+
+def iso_distortion(M: Tensor) -> Tensor:
+    """Eq. 11, ``sum_i (lambda_i - 1)^2`` per point, as ``Tr(M^2) - 2 Tr(M) + n``.
+
+    Polynomial in the eigenvalues, so no eigensolver is needed. ``M`` is ``(N, n, n)``, any
+    matrix similar to the pullback (:func:`pullback_matrix` or ``J^T H J G^-1`` itself).
+    """
+    return _trace_of_square(M) - 2.0 * _trace(M) + M.shape[-1]
+
+
+def iso_harmonic_distortion(M: Tensor) -> Tensor:
+    """Eq. 13, ``Tr M`` per point (``||J||_F^2`` for identity metrics).
+
+    On its own it is minimized by a constant map: a smoothness penalty that only the other
+    terms of the objective keep from collapsing the map.
+    """
+    return _trace(M)
+
+
+def relaxed_distortion(M: Tensor) -> Tensor:
+    """IRVAE's relaxed distortion (Lee et al., ICLR 2022), ``E[Tr M^2] / E[Tr M]^2``.
+
+    A scalar for the whole batch: expectations run over the points. Invariant to scaling
+    the map, it reaches its minimum ``1/n`` when ``M = c I`` with the same ``c`` at every
+    point (a scaled isometry, by Cauchy-Schwarz). IRVAE estimates both traces with random
+    projections; here they are exact. A batch where the map is constant (``M = 0``, a 0/0)
+    gives 0 rather than NaN.
+    """
+    mean_trace = _trace(M).mean()
+    return _trace_of_square(M).mean() / mean_trace.square().clamp_min(torch.finfo(M.dtype).tiny)
+
+
+def iso_log_distortion(eigenvalues: Tensor) -> Tensor:
+    """Eq. 12, ``sum_i log^2 lambda_i`` per point, from :func:`pullback_eigenvalues`.
+
+    Eq. 12 is infinite where ``J`` loses rank (``lambda -> 0``). ``log(lambda + eps^2)``, with
+    ``eps`` the dtype's machine epsilon, keeps the value and the gradient finite there; it
+    moves the value by ``O(eps^2 / lambda)`` elsewhere. ``eps^2`` is about the smallest
+    eigenvalue the singular values of a unit-scale ``J`` resolve.
+    """
+    floor = torch.finfo(eigenvalues.dtype).eps ** 2
+    return torch.log(eigenvalues + floor).square().sum(-1)
+
+
+def condition_number(eigenvalues: Tensor) -> Tensor:
+    """``lambda_max / lambda_min`` per point, floored away from division by zero."""
+    tiny = torch.finfo(eigenvalues.dtype).tiny
+    return eigenvalues.amax(-1) / eigenvalues.amin(-1).clamp_min(tiny)
+
+
+def log_det(eigenvalues: Tensor) -> Tensor:
+    """``log det M = sum_i log lambda_i`` per point, floored away from ``log 0``."""
+    return eigenvalues.clamp_min(torch.finfo(eigenvalues.dtype).tiny).log().sum(-1)

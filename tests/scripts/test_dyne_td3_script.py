@@ -1,0 +1,120 @@
+"""``sota_scripts/dyne_td3.py`` end to end on tiny budgets: every agent and iso value, loggers,
+resume after SIGKILL, and config errors."""
+
+import importlib.util
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.errors import HydraException
+
+from dyne_torchrl.checkpoint import read_eval_log
+
+ROOT = Path(__file__).resolve().parents[2]
+SCRIPT = ROOT / "sota_scripts" / "dyne_td3.py"
+TINY_EMBEDDING = [
+    "embedding.dataset_size=800",
+    "embedding.data_envs=8",
+    "embedding.encoder_epochs=1",
+    "embedding.windows_per_epoch=256",
+    "embedding.decoder_epochs=1",
+    "embedding.decoder_steps_per_epoch=5",
+    "embedding.stats_batches=2",
+]
+TINY_AGENT = ["total_steps=200", "eval_every=100", "eval_episodes=2", "device=cpu"]
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("dyne_td3_script", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _config(overrides):
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
+        return compose(config_name="config", overrides=overrides)
+
+
+@pytest.fixture(scope="module")
+def cache_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("cache")
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ["agent=td3"],
+        ["agent=dyne_td3", "iso=none"],
+        ["agent=dyne_td3", "iso=iso"],
+        ["agent=dyne_td3", "iso=log"],
+        ["agent=dyne_td3", "iso=harmonic"],
+        ["agent=dyne_td3", "iso=relaxed"],
+        ["agent=dyne_td3", "iso=iso", "iso.target=both"],
+    ],
+    ids=lambda o: "-".join(v.split("=")[1] for v in o),
+)
+def test_tiny_runs_train_and_evaluate(overrides, tmp_path, cache_dir):
+    cfg = _config([*overrides, *TINY_AGENT, *TINY_EMBEDDING, f"cache_dir={cache_dir}"])
+    final = _script().run(cfg, tmp_path)
+    history = read_eval_log(tmp_path)
+    assert [step for step, _ in history] == [0, 100, 200]
+    assert history[-1][1] == pytest.approx(final)
+    assert -400 < final < 0  # a real return of the task, not a placeholder
+    scalars = tmp_path / "logs"
+    logged = {p.name for p in scalars.rglob("*.csv")}
+    assert {"return.csv", "critic_loss.csv", "steps_per_s.csv"} <= logged
+
+
+def test_wandb_logs_offline(tmp_path, monkeypatch):
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    cfg = _config(["agent=td3", "logger=wandb", *TINY_AGENT, f"cache_dir={tmp_path}"])
+    _script().run(cfg, tmp_path)
+    runs = list((tmp_path / "wandb").glob("offline-run-*"))
+    assert runs and any(runs[0].glob("*.wandb"))
+
+
+def test_unknown_config_values_list_the_options():
+    with pytest.raises(HydraException, match="reacher_turn"):
+        _config(["env=reacher_sideways"])
+    with pytest.raises(HydraException, match="dyne_td3"):
+        _config(["agent=ppo"])
+
+
+def test_existing_run_is_not_overwritten_without_resume(tmp_path):
+    cfg = _config(["agent=td3", *TINY_AGENT, "total_steps=100"])
+    _script().run(cfg, tmp_path)
+    with pytest.raises(FileExistsError, match="resume=true"):
+        _script().run(cfg, tmp_path)
+
+
+def test_sigkill_then_resume_continues_the_eval_log(tmp_path):
+    command = [
+        sys.executable,
+        str(SCRIPT),
+        "agent=td3",
+        "total_steps=600",
+        "eval_every=100",
+        "eval_episodes=2",
+        "device=cpu",
+        f"hydra.run.dir={tmp_path}",
+    ]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 240
+    while time.time() < deadline and process.poll() is None:
+        if (tmp_path / "eval.csv").exists() and len(read_eval_log(tmp_path)) >= 3:
+            break
+        time.sleep(0.2)
+    assert process.poll() is None, "the run ended before it could be killed"
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    killed_at = read_eval_log(tmp_path)[-1][0]
+    assert killed_at < 600
+    subprocess.run([*command, "resume=true"], check=True, capture_output=True)
+    steps = [step for step, _ in read_eval_log(tmp_path)]
+    assert steps == list(range(0, 700, 100))  # no gap, no duplicate

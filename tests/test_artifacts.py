@@ -1,0 +1,64 @@
+import json
+
+import pytest
+
+from dyne_torchrl.artifacts import ArtifactError, artifact_path, build_or_load, config_hash
+
+
+def _build(path):
+    (path / "value.txt").write_text("42")
+    return {"note": "built"}
+
+
+def _load(path, manifest):
+    return int((path / "value.txt").read_text()), manifest["info"]
+
+
+def test_hash_ignores_key_order_and_tells_settings_apart():
+    assert config_hash({"a": 1, "b": 2.0}) == config_hash({"b": 2.0, "a": 1})
+    assert config_hash({"a": 1}) != config_hash({"a": 2})
+
+
+def test_built_once_then_reused(tmp_path):
+    calls = []
+
+    def build(path):
+        calls.append(path)
+        return _build(path)
+
+    key = {"x": 1}
+    assert build_or_load(tmp_path, "thing", key, build, _load) == (42, {"note": "built"})
+    assert build_or_load(tmp_path, "thing", key, build, _load) == (42, {"note": "built"})
+    assert len(calls) == 1
+    assert calls[0] != artifact_path(tmp_path, "thing", key)  # built aside, then renamed
+    assert sorted(p.name for p in tmp_path.iterdir() if not p.name.endswith(".lock")) == [
+        artifact_path(tmp_path, "thing", key).name
+    ]
+
+
+def test_a_failed_build_leaves_nothing_behind(tmp_path):
+    def failing(path):
+        (path / "partial").write_text("")
+        raise RuntimeError("boom")
+
+    with pytest.raises(RuntimeError, match="boom"):
+        build_or_load(tmp_path, "thing", {"x": 1}, failing, _load)
+    assert [p.name for p in tmp_path.iterdir() if not p.name.endswith(".lock")] == []
+
+
+def test_mismatched_incomplete_or_corrupt_artifacts_raise(tmp_path):
+    key = {"x": 1}
+    build_or_load(tmp_path, "thing", key, _build, _load)
+    path = artifact_path(tmp_path, "thing", key)
+    manifest = json.loads((path / "manifest.json").read_text())
+    (path / "manifest.json").write_text(json.dumps({**manifest, "key": {"x": 2}}))
+    with pytest.raises(ArtifactError, match=r"other settings.*\['x'\]"):
+        build_or_load(tmp_path, "thing", key, _build, _load)
+    (path / "manifest.json").unlink()
+    with pytest.raises(ArtifactError, match="incomplete"):
+        build_or_load(tmp_path, "thing", key, _build, _load)
+    (path / "manifest.json").write_text(json.dumps(manifest))
+    (path / "value.txt").write_text("not a number")
+    with pytest.raises(ArtifactError, match="corrupt") as error:
+        build_or_load(tmp_path, "thing", key, _build, _load)
+    assert f"rm -r '{path}'" in str(error.value)

@@ -1,0 +1,184 @@
+import json
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from tensordict import TensorDict
+
+from dyne_torchrl import embedding_training
+from dyne_torchrl.artifacts import ArtifactError
+from dyne_torchrl.data.windows import delta_code, generate_windows, make_window_dataset
+from dyne_torchrl.embedding_training import EmbeddingConfig, train_or_load_embedding
+
+REPO = Path(__file__).resolve().parents[1]
+
+# A few seconds of training on 2,000 windows.
+TINY = EmbeddingConfig(
+    task="reacher_vertical",
+    dataset_size=2000,
+    data_envs=20,
+    encoder_epochs=5,
+    windows_per_epoch=2560,
+    decoder_epochs=2,
+    decoder_steps_per_epoch=250,
+    stats_batches=20,
+)
+ISO = {"kind": "iso", "decoder_coeff": 1e-4, "encoder_coeff": 1e-3, "sampling": "data"}
+# Variants only need to run: a handful of steps each.
+BRIEF = {"decoder_epochs": 1, "decoder_steps_per_epoch": 10}
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("cache")
+
+
+@pytest.fixture(scope="module")
+def trained(cache):
+    return train_or_load_embedding(TINY, cache)
+
+
+@pytest.fixture(scope="module")
+def held_out(trained, cache):
+    """Windows from another seed, whitened with the training data's statistics."""
+    train = make_window_dataset(
+        TINY.task, k=TINY.k, size=TINY.dataset_size, seed=TINY.seed, num_envs=20, cache_dir=cache
+    )
+    raw = generate_windows(TINY.task, k=TINY.k, size=500, seed=123, num_envs=20)
+    window = (delta_code(raw["state"]) - train.stats["delta_mean"]) / train.stats["delta_std"]
+    td = TensorDict(
+        {
+            "action_sequence": raw["action_sequence"],
+            "predictor_state": window[:, 0],
+            "target_delta": window[:, -1],
+        },
+        [500],
+    )
+    return td, train.windows["target_delta"].mean(0)
+
+
+@torch.no_grad()
+def test_predictor_uses_the_latent(trained, held_out):
+    windows, train_mean = held_out
+    latents = trained.encoder.mean_map(out_key="latent_sample")(windows.clone())
+    error = (trained.predictor(latents)["predicted_delta"] - windows["target_delta"]).pow(2).mean()
+    # the best predictor that ignores the latent: the training mean of the target
+    baseline = (train_mean - windows["target_delta"]).pow(2).mean()
+    assert error < 0.9 * baseline
+
+
+@torch.no_grad()
+def test_decoder_round_trip_and_bounds(trained, held_out):
+    windows, _ = held_out
+    decoder, encoder_mean = trained.decoder, trained.encoder.mean_map()
+    latent = decoder.whiten(encoder_mean(windows.clone())["latent_mean"])
+    decoded = decoder(TensorDict({"latent_action": latent}, [500]))["action_sequence"]
+    reencoded = decoder.whiten(
+        encoder_mean(TensorDict({"action_sequence": decoded}, [500]))["latent_mean"]
+    )
+    assert (reencoded - latent).abs().mean() < 0.1
+    box = decoder.max_embedding * (2 * torch.rand(1000, 2) - 1)
+    actions = decoder(TensorDict({"latent_action": box}, [1000]))["action_sequence"]
+    assert actions.shape == (1000, TINY.k, 2) and actions.abs().max() <= 1.0
+    assert 1.0 < decoder.max_embedding < 10.0
+
+
+def test_artifacts_are_reused(trained, cache, monkeypatch):
+    def no_training(*args, **kwargs):
+        raise AssertionError("a cached stage was retrained")
+
+    monkeypatch.setattr(embedding_training, "train_encoder", no_training)
+    monkeypatch.setattr(embedding_training, "train_decoder", no_training)
+    again = train_or_load_embedding(TINY, cache)
+    assert (again.encoder_dir, again.decoder_dir) == (trained.encoder_dir, trained.decoder_dir)
+    for name in ("encoder", "predictor", "decoder"):
+        ours, theirs = getattr(again, name).state_dict(), getattr(trained, name).state_dict()
+        assert all(torch.equal(ours[key], theirs[key]) for key in ours)
+    assert again.metrics == trained.metrics
+    saved = torch.load(trained.decoder_dir / "decoder.pt", weights_only=True)
+    assert saved["max_embedding"] == trained.decoder.max_embedding
+    assert "task: reacher_vertical" in (trained.decoder_dir / "config.yaml").read_text()
+
+
+def test_decoder_variants_share_the_encoder(trained, cache, monkeypatch):
+    def no_encoder_training(*args, **kwargs):
+        raise AssertionError("the DynE encoder should be shared")
+
+    monkeypatch.setattr(embedding_training, "train_encoder", no_encoder_training)
+    squared = train_or_load_embedding(replace(TINY, norm="squared", **BRIEF), cache)
+    assert squared.encoder_dir == trained.encoder_dir
+    assert squared.decoder_dir != trained.decoder_dir
+
+
+def test_isometric_loss_is_wired_into_both_stages(trained, cache):
+    on_decoder = train_or_load_embedding(
+        replace(TINY, iso={**ISO, "target": "decoder"}, **BRIEF), cache
+    )
+    assert on_decoder.encoder_dir == trained.encoder_dir
+    assert "loss_iso" in on_decoder.metrics["decoder"]
+    on_both = train_or_load_embedding(
+        replace(TINY, encoder_epochs=1, iso={**ISO, "target": "both"}, **BRIEF), cache
+    )
+    assert "loss_iso" in on_both.metrics["encoder"] and "loss_iso" in on_both.metrics["decoder"]
+    with pytest.raises(ValueError, match="target"):
+        replace(TINY, iso={**ISO, "target": "critic"})
+
+
+def test_corrupt_or_mismatched_artifacts_raise(cache):
+    config = replace(TINY, encoder_epochs=1, **BRIEF)  # artifacts of its own, the data shared
+    fresh = train_or_load_embedding(config, cache)
+    weights = fresh.decoder_dir / "decoder.pt"
+    weights.write_bytes(weights.read_bytes()[:1000])
+    with pytest.raises(ArtifactError, match="corrupt") as error:
+        train_or_load_embedding(config, cache)
+    assert str(fresh.decoder_dir) in str(error.value)
+    manifest_file = fresh.encoder_dir / "manifest.json"
+    manifest = json.loads(manifest_file.read_text())
+    manifest["key"]["encoder"]["alpha"] = 1.0
+    manifest_file.write_text(json.dumps(manifest))
+    with pytest.raises(ArtifactError, match="other settings") as error:
+        train_or_load_embedding(config, cache)
+    assert str(fresh.encoder_dir) in str(error.value)
+
+
+def _compose(*overrides):
+    with initialize_config_dir(str(REPO / "conf"), version_base=None):
+        return compose("train_embedding", overrides=list(overrides))
+
+
+def test_config_from_hydra():
+    config = EmbeddingConfig.from_hydra(_compose())
+    assert config == EmbeddingConfig(task="reacher_vertical")  # the defaults are SPEC's
+    config = EmbeddingConfig.from_hydra(
+        _compose("env=reacher_turn", "iso=log", "iso.target=both", "seed=3", "embedding.k=2")
+    )
+    assert (config.task, config.seed, config.k) == ("reacher_turn", 3, 2)
+    assert config.iso["kind"] == "log" and config.iso_for("encoder") == config.iso_for("decoder")
+    with pytest.raises(TypeError):
+        EmbeddingConfig.from_hydra(_compose("+embedding.typo=1"))
+
+
+def test_hydra_script_smoke(tmp_path):
+    overrides = [
+        f"cache_dir={tmp_path}",
+        "embedding.dataset_size=500",
+        "embedding.data_envs=20",
+        "embedding.encoder_epochs=1",
+        "embedding.windows_per_epoch=256",
+        "embedding.decoder_epochs=1",
+        "embedding.decoder_steps_per_epoch=5",
+        "embedding.stats_batches=2",
+        f"hydra.run.dir={tmp_path / 'run'}",
+    ]
+    script = REPO / "sota_scripts" / "train_embedding.py"
+    for _ in range(2):
+        result = subprocess.run(
+            [sys.executable, str(script), *overrides], capture_output=True, text=True, cwd=REPO
+        )
+        assert result.returncode == 0, result.stderr[-3000:]
+    assert "Reusing decoder" in result.stderr + result.stdout
+    assert len(list(tmp_path.glob("decoder-*/decoder.pt"))) == 1
