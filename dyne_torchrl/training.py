@@ -19,6 +19,16 @@ log = logging.getLogger(__name__)
 LOGGERS = ("csv", "wandb", "tensorboard")
 
 
+def configure_torch() -> None:
+    """Process-wide settings the scripts run with.
+
+    Denormal floats appear in late training (tiny gradients in Adam's moments, weights decaying
+    toward zero) and are up to 100x slower on x86 CPUs: a TD3 update went from 8 ms to 80 ms, a
+    decoder epoch from 4 s to 90 s. Flushing them to zero changes results by less than 1e-38.
+    """
+    torch.set_flush_denormal(True)
+
+
 class NonFiniteLossError(FloatingPointError):
     """Training produced NaN or inf."""
 

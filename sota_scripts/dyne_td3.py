@@ -36,6 +36,7 @@ from dyne_torchrl.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint
 from dyne_torchrl.embedding_training import EmbeddingConfig, train_or_load_embedding
 from dyne_torchrl.training import (
     check_finite,
+    configure_torch,
     evaluate,
     log_metrics,
     make_logger,
@@ -61,6 +62,7 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
             f"{run_dir} already holds a checkpoint. Pass resume=true to continue that run, or "
             "choose another directory with hydra.run.dir=..."
         )
+    configure_torch()
     torch.manual_seed(cfg.seed)
     timings = {}
 

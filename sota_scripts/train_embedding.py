@@ -12,12 +12,14 @@ import hydra
 from omegaconf import DictConfig
 
 from dyne_torchrl.embedding_training import EmbeddingConfig, train_or_load_embedding
+from dyne_torchrl.training import configure_torch
 
 logger = logging.getLogger(__name__)
 
 
 @hydra.main(config_path="../conf", config_name="train_embedding", version_base=None)
 def main(cfg: DictConfig) -> None:
+    configure_torch()
     embedding = train_or_load_embedding(
         EmbeddingConfig.from_hydra(cfg), cache_dir=cfg.cache_dir, device=cfg.device
     )
