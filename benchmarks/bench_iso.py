@@ -5,9 +5,10 @@ frozen encoder mean ``mu`` an 8 -> 400 -> 400 -> 2 SELU MLP (the shapes of SPEC 
 decodes a batch of 128 whitened latents, re-encodes them, adds the norm term and, except for
 the plain step, ``IsometricLoss`` on the decoder, then runs Adam. Variants are interleaved in
 rounds so that load from other processes spreads evenly over them; the table reports the median
-step time. A second table times the encoder-side loss (eq. 8, a wide map: reverse mode) alone.
+step time. ``write_output`` lets the reconstruction reuse the decoder output of the Jacobian
+pass. A second table times the encoder-side loss (eq. 8, a wide map: reverse mode) alone.
 
-Run: ``python benchmarks/bench_iso.py`` (about 40 s on 2 CPU cores).
+Run: ``python benchmarks/bench_iso.py`` (about 20 s on 2 idle CPU cores).
 """
 
 from __future__ import annotations
@@ -56,17 +57,23 @@ def make_encoder_mean() -> TensorDictModule:
 
 
 def decoder_step(
-    decoder: TensorDictModule, encoder_mean: TensorDictModule, iso: IsometricLoss | None
+    decoder: TensorDictModule,
+    encoder_mean: TensorDictModule,
+    iso: IsometricLoss | None,
 ) -> Callable[[TensorDict], None]:
+    """Eq. 3 (plus eq. 10 when ``iso`` is given); with ``iso.write_output`` the reconstruction
+    reuses the decoded actions of the Jacobian pass instead of decoding again."""
     optimizer = torch.optim.Adam(decoder.parameters(), lr=1e-4)
+    shared = iso is not None and iso.write_output
 
     def step(batch: TensorDict) -> None:
         w = batch["latent_action"]
-        actions = decoder.module(w)
-        reconstruction = (encoder_mean.module(actions) - w).square().mean()
-        loss = reconstruction + 1e-4 * actions.norm(dim=-1).sum()
+        loss = 0.0
         if iso is not None:
-            loss = loss + iso(batch)["loss_iso"]
+            loss = iso(batch)["loss_iso"]
+        actions = batch["action_sequence"] if shared else decoder.module(w)
+        reconstruction = (encoder_mean.module(actions) - w).square().mean()
+        loss = loss + reconstruction + 1e-4 * actions.norm(dim=-1).sum()
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
@@ -102,10 +109,10 @@ def median_ms(
 
 
 def print_table(title: str, results: dict[str, float], baseline: str) -> None:
-    print(f"\n{title}")
-    print(f"{'variant':<28}{'ms/step':>10}{'x ' + baseline:>16}")
+    print(f"\n{title} (ratio vs {baseline!r})")
+    print(f"{'variant':<28}{'ms/step':>10}{'ratio':>8}")
     for name, ms in results.items():
-        print(f"{name:<28}{ms:>10.2f}{ms / results[baseline]:>16.2f}")
+        print(f"{name:<28}{ms:>10.2f}{ms / results[baseline]:>8.2f}")
 
 
 def main() -> None:
@@ -119,21 +126,17 @@ def main() -> None:
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, batch {BATCH}")
 
     decoder, encoder_mean = make_decoder(), make_encoder_mean().requires_grad_(False)
-    batch = TensorDict(
-        {
-            "latent_action": torch.randn(BATCH, LATENT_DIM),
-            "action_sequence": 2 * torch.rand(BATCH, K, ACTION_DIM) - 1,
-        },
-        [BATCH],
-    )
+    latents = TensorDict({"latent_action": torch.randn(BATCH, LATENT_DIM)}, [BATCH])
     steps = {"plain (eq. 3)": decoder_step(decoder, encoder_mean, None)}
     for kind in ("iso", "log", "harmonic", "relaxed"):
         iso = IsometricLoss(decoder, kind=kind, coeff=1e-4)
         assert iso.uses_fast_path
         steps[f"+ {kind}"] = decoder_step(decoder, encoder_mean, iso)
+    shared = IsometricLoss(decoder, kind="iso", coeff=1e-4, write_output=True)
+    steps["+ iso, write_output"] = decoder_step(decoder, encoder_mean, shared)
     generic = IsometricLoss(decoder, kind="iso", coeff=1e-4, fast_path=False)
     steps["+ iso, torch.func jacfwd"] = decoder_step(decoder, encoder_mean, generic)
-    print_table("decoder training step", median_ms(steps, batch, **timing), "plain (eq. 3)")
+    print_table("decoder training step", median_ms(steps, latents, **timing), "plain (eq. 3)")
 
     encoder_mean.requires_grad_(True)
     steps = {
@@ -142,9 +145,10 @@ def main() -> None:
             IsometricLoss(encoder_mean, coeff=1e-3, fast_path=False)
         ),
     }
+    windows = TensorDict({"action_sequence": 2 * torch.rand(BATCH, K, ACTION_DIM) - 1}, [BATCH])
     print_table(
         "encoder-mean loss alone (forward + backward)",
-        median_ms(steps, batch, **timing),
+        median_ms(steps, windows, **timing),
         "iso, torch.func jacrev",
     )
 

@@ -284,6 +284,7 @@ def isometric_losses(
     target: str,
     map_module: TensorDictModuleBase,
     bound: float | torch.Tensor,
+    write_output: bool = False,
 ) -> list[LossModule]:
     """The isometric loss on ``map_module`` if ``config.iso`` regularizes ``target``, else none.
 
@@ -292,6 +293,8 @@ def isometric_losses(
         target: ``"encoder"`` (eq. 8, ``nu_e``) or ``"decoder"`` (eq. 10, ``nu_d``).
         map_module: the encoder mean map or the decoder (one in_key, one out_key).
         bound: half-width of the input box, used by ``sampling="box"``.
+        write_output: let the loss write ``map_module``'s output into the batch (for a loss
+            computed after it to reuse); only honoured with ``sampling="data"``.
     """
     iso = config.iso_for(target)
     if iso is None:
@@ -303,6 +306,7 @@ def isometric_losses(
             coeff=iso[f"{target}_coeff"],
             sampling=iso.get("sampling", "data"),
             bound=bound,
+            write_output=write_output and iso.get("sampling", "data") == "data",
         )
     ]
 
@@ -367,9 +371,15 @@ def train_decoder(
         layers=config.dec_layers,
     ).to(device)
     decoder.set_latent_stats(*latent_statistics(encoder_mean, sampler.sample, config.stats_batches))
+    # The isometric loss runs first: its Jacobian pass computes d_a(w) anyway, and the
+    # reconstruction reuses it (the batch holds only latents, so nothing is overwritten).
+    iso_losses = isometric_losses(
+        config, "decoder", decoder, decoder.max_embedding, write_output=True
+    )
+    reuse = any(loss.write_output for loss in iso_losses)
     losses = [
-        DecoderLoss(decoder, encoder_mean, eta=config.eta, norm=config.norm),
-        *isometric_losses(config, "decoder", decoder, decoder.max_embedding),
+        *iso_losses,
+        DecoderLoss(decoder, encoder_mean, eta=config.eta, norm=config.norm, reuse_decoded=reuse),
     ]
     latent_key = decoder.in_keys[0]
 

@@ -1,1 +1,8 @@
-"""objectives."""
+"""TorchRL LossModules, one per equation group of the paper."""
+
+from dyne_torchrl.objectives.decoder import DecoderLoss
+from dyne_torchrl.objectives.dyne import DynELoss
+from dyne_torchrl.objectives.dyne_td3 import DynETD3Loss, PlanReturns
+from dyne_torchrl.objectives.isometric import IsometricLoss
+
+__all__ = ["DecoderLoss", "DynELoss", "DynETD3Loss", "IsometricLoss", "PlanReturns"]

@@ -38,6 +38,9 @@ class DecoderLoss(LossModule):
             frozen in place (``requires_grad_(False)``): eq. 3 trains the decoder only.
         eta: weight of the norm term (schedulable buffer).
         norm: ``"reference"`` or ``"squared"``.
+        reuse_decoded: read ``d_a(w)`` from the input at the decoder's out_key when it is there
+            (written with its graph by a loss computed first on the same batch, e.g.
+            ``IsometricLoss(decoder, write_output=True)``) instead of decoding again.
 
     Returns (forward):
         a TensorDict with ``loss_reconstruction`` and ``loss_norm`` (weighted by ``eta``), and
@@ -76,6 +79,7 @@ class DecoderLoss(LossModule):
         *,
         eta: float = 1e-4,
         norm: Literal["reference", "squared"] = "reference",
+        reuse_decoded: bool = False,
     ) -> None:
         if norm not in ("reference", "squared"):
             raise ValueError(f"norm must be 'reference' or 'squared', got {norm!r}.")
@@ -94,6 +98,7 @@ class DecoderLoss(LossModule):
         self.encoder_mean = encoder_mean.requires_grad_(False)
         self.register_coeff_buffer("eta", eta)
         self.norm = norm
+        self.reuse_decoded = reuse_decoded
 
     @property
     def in_keys(self) -> list[NestedKey]:
@@ -104,8 +109,11 @@ class DecoderLoss(LossModule):
         latent = tensordict.get(self.tensor_keys.latent_action)
         # Decode and re-encode in a tensordict of our own, so the caller's data is untouched
         # whatever keys the decoder writes.
-        td = self.action_decoder(tensordict.select(*self.action_decoder.in_keys))
-        decoded = td.get(self.action_decoder.out_keys[0])
+        decoded_key = self.action_decoder.out_keys[0]
+        decoded = tensordict.get(decoded_key, None) if self.reuse_decoded else None
+        td = tensordict.select(*self.action_decoder.in_keys)
+        if decoded is None:
+            decoded = self.action_decoder(td).get(decoded_key)
         td.set(self.encoder_mean.in_keys[0], decoded)
         reencoded = self.action_decoder.whiten(
             self.encoder_mean(td).get(self.encoder_mean.out_keys[0])

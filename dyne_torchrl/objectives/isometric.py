@@ -64,8 +64,8 @@ class IsometricLoss(LossModule):
     points (Nazari et al., ICML 2023, penalize its variance).
 
     Points are data: no gradient flows into them, only into the map's parameters. The loss
-    reads the point entry and writes nothing into the input tensordict, so it can be summed
-    with other losses computed on the same batch.
+    reads the point entry and, unless ``write_output`` is set, writes nothing into the input
+    tensordict, so it can be summed with other losses computed on the same batch.
 
     When the map's module is a plain stack of ``nn.Linear`` and elementwise activations
     (:func:`~dyne_torchrl.objectives.geometry.linear_stack`), ``J`` is propagated by hand
@@ -99,6 +99,13 @@ class IsometricLoss(LossModule):
             Defaults to all the dimensions after the tensordict's batch dimensions.
         fast_path: use the hand-propagated Jacobian of plain Linear stacks. Defaults to
             ``True``.
+        write_output: also write ``f(x)``, with its graph, into the input tensordict at the
+            map's out_key, replacing any entry there as running the map on it would (mind
+            data stored under the same name). The Jacobian pass computes ``f(x)`` anyway, so
+            a loss summed with this one (the reconstruction of eq. 9) can read it instead of
+            running the map a second time (for the decoder, about a fifth of the regularized
+            step's matrix products). Only with ``sampling="data"``.
+            Defaults to ``False``.
 
     Examples:
         >>> from torch import nn
@@ -150,6 +157,7 @@ class IsometricLoss(LossModule):
         mixup_range: tuple[float, float] = (-0.2, 1.2),
         in_event_dims: int | None = None,
         fast_path: bool = True,
+        write_output: bool = False,
     ) -> None:
         if kind not in KINDS:
             raise ValueError(f"Unknown isometric loss kind {kind!r}; valid kinds are {KINDS}.")
@@ -157,6 +165,11 @@ class IsometricLoss(LossModule):
             raise ValueError(f"Unknown sampling {sampling!r}; valid samplings are {SAMPLINGS}.")
         if sampling == "box" and bound is None:
             raise ValueError("sampling='box' needs the box half-width `bound`.")
+        if write_output and sampling != "data":
+            raise ValueError(
+                f"write_output needs sampling='data': with {sampling!r} the map is evaluated "
+                "away from the batch's points."
+            )
         if not isinstance(map_module, TensorDictModuleBase):
             raise TypeError(
                 f"IsometricLoss needs a TensorDictModule, got {type(map_module).__name__}; "
@@ -175,6 +188,9 @@ class IsometricLoss(LossModule):
         self.sampling = sampling
         self.mixup_range = mixup_range
         self.in_event_dims = in_event_dims
+        self.write_output = write_output
+        # One point's output shape per point shape, for write_output.
+        self._output_shapes: dict[torch.Size, torch.Size] = {}
         self.register_coeff_buffer("coeff", coeff)
         self.register_buffer(
             "bound", None if bound is None else torch.as_tensor(bound, dtype=torch.float32)
@@ -222,9 +238,12 @@ class IsometricLoss(LossModule):
         Returns:
             A TensorDict with ``loss_iso`` and the detached diagnostics.
         """
-        x, in_shape = self._points(tensordict)
+        x, batch_shape, in_shape = self._points(tensordict)
         with self.map_module_params.to_module(self.map_module, preserve_module_state=False):
             y, J = self._jacobian(x, in_shape)
+            if self.write_output:
+                out_shape = self._output_shape(x, in_shape)
+                tensordict.set(self.map_module.out_keys[0], y.reshape(*batch_shape, *out_shape))
         G = self._metric_at(self.metric_in, x)
         H = self._metric_at(self.metric_out, y)
         M = pullback_matrix(J, G, H)
@@ -244,8 +263,8 @@ class IsometricLoss(LossModule):
             }
         return TensorDict({"loss_iso": self.coeff * value, **diagnostics}, batch_size=[])
 
-    def _points(self, tensordict: TensorDictBase) -> tuple[Tensor, torch.Size]:
-        """Flat points ``(N, dim X)`` where the loss is evaluated, and one point's shape."""
+    def _points(self, tensordict: TensorDictBase) -> tuple[Tensor, torch.Size, torch.Size]:
+        """Flat points ``(N, dim X)`` where the loss is evaluated, the batch and point shapes."""
         key = self._point_key
         points = tensordict.get(key, default=None)
         if points is None:
@@ -263,6 +282,7 @@ class IsometricLoss(LossModule):
                 f"{tuple(points.shape)} with tensordict batch size {tuple(tensordict.batch_size)}; "
                 "give the tensordict a batch size or pass in_event_dims."
             )
+        batch_shape = points.shape[: points.ndim - event_dims]
         in_shape = points.shape[points.ndim - event_dims :]
         x = points.detach().reshape(-1, in_shape.numel())
         if self.sampling == "mixup":
@@ -272,7 +292,14 @@ class IsometricLoss(LossModule):
         elif self.sampling == "box":
             bound = self.bound.to(x.dtype)
             x = (2 * torch.rand_like(x) - 1) * bound
-        return x, in_shape
+        return x, batch_shape, in_shape
+
+    def _output_shape(self, x: Tensor, in_shape: torch.Size) -> torch.Size:
+        if in_shape not in self._output_shapes:
+            with torch.no_grad():
+                output = self.map_module(x[:1].reshape(1, *in_shape))
+            self._output_shapes[in_shape] = output.shape[1:]
+        return self._output_shapes[in_shape]
 
     def _jacobian(self, x: Tensor, in_shape: torch.Size) -> tuple[Tensor, Tensor]:
         # A stack whose first Linear does not read the flat point (no leading Flatten for a

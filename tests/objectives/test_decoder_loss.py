@@ -79,3 +79,29 @@ def test_invalid_settings_are_refused():
     with pytest.raises(ValueError, match="one out_key"):
         DecoderLoss(_constant_decoder(), two_outputs)
     assert math.isnan(ActionDecoder(2, 2).max_embedding.item())
+
+
+def test_reusing_the_isometric_pass_output_changes_nothing():
+    """IsometricLoss(write_output=True) then DecoderLoss(reuse_decoded=True): same losses and
+    gradients as decoding twice, with one decoder pass fewer."""
+    from dyne_torchrl.objectives.isometric import IsometricLoss
+
+    torch.manual_seed(0)
+    encoder = ActionEncoder(2, 4, hidden=16)
+    decoder = ActionDecoder(2, 4, hidden=16)
+    decoder.set_latent_stats(torch.zeros(2), torch.ones(2), 2.0)
+    latents = torch.randn(32, 2)
+    results = []
+    for reuse in (False, True):
+        iso = IsometricLoss(decoder, kind="iso", coeff=0.1, write_output=reuse)
+        recon = DecoderLoss(decoder, encoder.mean_map(), reuse_decoded=reuse)
+        batch = TensorDict({"latent_action": latents}, [32])
+        losses = iso(batch).update(recon(batch))
+        decoder.zero_grad()
+        sum(v for k, v in losses.items() if k.startswith("loss_")).backward()
+        results.append((losses.detach(), [p.grad.clone() for p in decoder.parameters()]))
+    (plain, plain_grads), (reused, reused_grads) = results
+    for key in ("loss_iso", "loss_reconstruction", "loss_norm"):
+        torch.testing.assert_close(plain[key], reused[key])
+    for a, b in zip(plain_grads, reused_grads, strict=True):
+        torch.testing.assert_close(a, b)

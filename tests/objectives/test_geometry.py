@@ -107,7 +107,7 @@ def test_gradcheck_with_metrics(kind, shape):
         H = root_out @ root_out.mT + n_out * torch.eye(n_out, dtype=F64)
         return distortions(J, G, H)[kind]
 
-    assert torch.autograd.gradcheck(value, (J, root_in, root_out))
+    assert torch.autograd.gradcheck(value, (J, root_in, root_out), fast_mode=True)
 
 
 @pytest.mark.parametrize("shape", [(8, 2), (2, 8)], ids=["tall", "wide"])

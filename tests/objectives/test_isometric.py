@@ -236,6 +236,24 @@ def test_loss_leaves_input_untouched_and_trains_only_the_map():
     assert not any(out[key].requires_grad for key in diagnostics)
 
 
+@pytest.mark.parametrize("fast_path", [True, False])
+def test_write_output_shares_the_primal(fast_path):
+    module = decoder()
+    data = TensorDict({"latent": torch.randn(3, 5, 2, dtype=F64)}, [3, 5])
+    loss = IsometricLoss(module, write_output=True, fast_path=fast_path)
+    loss(data)
+    shared = data["action_sequence"]
+    expected = module(data.select("latent"))["action_sequence"]
+    assert shared.shape == (3, 5, K, ACTION_DIM)
+    torch.testing.assert_close(shared, expected)
+    params = list(module.parameters())
+    grads = torch.autograd.grad(shared.sum(), params)
+    for grad, grad_ref in zip(grads, torch.autograd.grad(expected.sum(), params), strict=True):
+        torch.testing.assert_close(grad, grad_ref)
+    with pytest.raises(ValueError, match="write_output"):
+        IsometricLoss(module, write_output=True, sampling="mixup")
+
+
 def test_coeff_is_schedulable_and_dtype_follows_loss():
     module = decoder(dtype=torch.float32)
     loss = IsometricLoss(module, coeff=1.0)

@@ -1,0 +1,290 @@
+"""Learning curves of sweeps: find the runs, name them as the seed does, average, plot, tabulate.
+
+A run is a directory holding ``eval.csv`` (columns ``step,return``, see
+:mod:`dyne_torchrl.checkpoint`) and Hydra's ``.hydra/config.yaml``, from which its variant is read;
+a sweep directory is any tree of runs (a Hydra multirun, or several). A curve is the mean return
+across seeds with a percentile bootstrap confidence interval over seeds, against raw env steps, as
+in the seed's Fig. 4-5 ("each line is the average of 3 random seeds").
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import os
+from collections import defaultdict
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from omegaconf import OmegaConf
+
+from dyne_envs import TASKS
+from dyne_torchrl.checkpoint import EVAL_LOG, read_eval_log
+
+#: The steps of the results table by default: where SPEC §7 reads the DynE reference's curves.
+DEFAULT_STEPS = (1000, 9000, 24000, 49000)
+
+#: The seed's names of the regularizers (eq. 11-13), and IRVAE's relaxed distortion.
+ISO_NAMES = {"iso": "iso", "log": "iso-log", "harmonic": "iso-harmonic", "relaxed": "relaxed"}
+#: ``iso.target`` in a variant's name: the seed's Fig. 5 calls the regularizer on decoder and
+#: encoder "iso-enc" ("additionally regularizes the encoder"); on the encoder alone is ours.
+TARGET_NAMES = {"decoder": "", "both": "-enc", "encoder": "-enc-only"}
+#: Every variant name, in the order of legends and tables (and of their colors).
+VARIANTS = (
+    "TD3",
+    "DynE-TD3",
+    *(
+        f"{iso}{target}-TD3"
+        for target, iso in itertools.product(TARGET_NAMES.values(), ISO_NAMES.values())
+    ),
+)
+
+
+class ResultsError(RuntimeError):
+    """The runs of a sweep cannot be read or combined."""
+
+
+@dataclass(frozen=True)
+class Run:
+    """One run's evaluation curve and the variant it belongs to."""
+
+    path: Path
+    env: str
+    variant: str
+    seed: int
+    steps: np.ndarray
+    returns: np.ndarray
+
+
+@dataclass(frozen=True)
+class Curve:
+    """Mean return across seeds and its confidence interval [low, high], at each evaluated step.
+
+    ``seeds[j]`` is how many seeds were evaluated at ``steps[j]``: fewer than the variant's
+    total where some runs are shorter (unfinished, or run with fewer steps).
+    """
+
+    env: str
+    variant: str
+    steps: np.ndarray
+    mean: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+    seeds: np.ndarray
+
+
+def variant_name(agent: str, iso_kind: str | None, iso_target: str = "decoder") -> str:
+    """The seed's name of a variant: TD3, DynE-TD3, iso-TD3, iso-log-enc-TD3, ..."""
+    if agent == "td3":
+        return "TD3"  # raw actions: the iso group does not apply
+    if agent != "dyne_td3":
+        raise ResultsError(f"Unknown agent {agent!r}; expected td3 or dyne_td3.")
+    if iso_kind is None:
+        return "DynE-TD3"
+    if iso_kind not in ISO_NAMES or iso_target not in TARGET_NAMES:
+        raise ResultsError(
+            f"Unknown iso.kind {iso_kind!r} or iso.target {iso_target!r}; expected one of "
+            f"{sorted(ISO_NAMES)} and one of {sorted(TARGET_NAMES)}."
+        )
+    return f"{ISO_NAMES[iso_kind]}{TARGET_NAMES[iso_target]}-TD3"
+
+
+def env_title(env: str) -> str:
+    """The DynE id of a task (``ReacherVertical-v2``), or ``env`` itself if it is not ours."""
+    return TASKS[env].gym_id if env in TASKS else env
+
+
+def env_order(env: str) -> tuple[int, str]:
+    """Environments sort as ours in the registry's order (ReacherVertical first), others last."""
+    return (list(TASKS).index(env) if env in TASKS else len(TASKS), env)
+
+
+def read_run(eval_file: Path) -> Run:
+    """The run whose ``eval.csv`` is ``eval_file``, with its variant from ``.hydra/config.yaml``."""
+    run_dir = eval_file.parent
+    config_file = run_dir / ".hydra" / "config.yaml"
+    if not config_file.is_file():
+        raise ResultsError(
+            f"{eval_file} has no {config_file.relative_to(run_dir)} beside it, so its variant "
+            "is unknown. Point the plot at Hydra run directories."
+        )
+    config = OmegaConf.load(config_file)
+
+    def get(key: str, default=None):
+        # Only the keys needed: others (e.g. cache_dir) interpolate Hydra's runtime, absent here.
+        return OmegaConf.select(config, key, default=default)
+
+    env, agent, seed = get("env.name"), get("agent.name"), get("seed")
+    if env is None or agent is None or seed is None:
+        raise ResultsError(
+            f"{config_file} has no env.name, agent.name or seed: it is not a dyne_td3.py run."
+        )
+    variant = variant_name(agent, get("iso.kind"), get("iso.target", "decoder"))
+    try:
+        history = np.array(read_eval_log(run_dir), dtype=float).reshape(-1, 2)
+    except (KeyError, TypeError, ValueError, csv.Error) as err:
+        raise ResultsError(
+            f"{eval_file} is corrupt ({type(err).__name__}: {err}); expected rows of "
+            "step,return under that header. Delete the run or rerun it with resume=true."
+        ) from err
+    if not len(history) or (np.diff(history[:, 0]) <= 0).any():
+        raise ResultsError(
+            f"{eval_file} is corrupt: it has no rows, or its steps do not increase. Delete the run "
+            "or rerun it with resume=true."
+        )
+    return Run(run_dir, env, variant, int(seed), history[:, 0].astype(int), history[:, 1])
+
+
+def find_runs(sweep_dirs: Iterable[str | os.PathLike]) -> list[Run]:
+    """Every run under the sweep directories; one run per environment, variant and seed."""
+    sweep_dirs = [Path(d) for d in sweep_dirs]
+    for sweep_dir in sweep_dirs:
+        if not sweep_dir.is_dir():
+            raise ResultsError(f"{sweep_dir} is not a directory.")
+    # A set: a sweep directory given together with its parent must not count its runs twice.
+    files = sorted({f.resolve() for d in sweep_dirs for f in d.rglob(EVAL_LOG)})
+    if not files:
+        raise ResultsError(f"No runs found: no {EVAL_LOG} under {', '.join(map(str, sweep_dirs))}.")
+    runs, seen = [], {}
+    for eval_file in files:
+        run = read_run(eval_file)
+        key = (run.env, run.variant, run.seed)
+        if key in seen:
+            raise ResultsError(
+                f"{seen[key]} and {run.path} are both {run.variant} seed {run.seed} on {run.env}; "
+                "a seed must be counted once. Plot the sweeps that hold them separately."
+            )
+        seen[key] = run.path
+        runs.append(run)
+    return runs
+
+
+def bootstrap_ci(
+    values: np.ndarray, confidence: float = 0.95, resamples: int = 2000, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over seeds and a percentile bootstrap confidence interval of it, at every step.
+
+    Args:
+        values: ``(seeds, steps)`` returns, NaN where a seed has no evaluation at a step (a
+            shorter run); each step is resampled among the seeds evaluated there.
+        confidence: the interval's coverage.
+        resamples: bootstrap resamples of the seeds (all steps at once).
+        seed: seeds the resampling, so a plot is the same each time it is drawn.
+
+    Returns:
+        ``mean``, ``low``, ``high`` and ``seeds`` (the seeds evaluated at each step).
+    """
+    values = np.asarray(values, dtype=float)
+    counts = (~np.isnan(values)).sum(axis=0)
+    if not counts.all():
+        raise ValueError("Every step needs at least one seed's value.")
+    # np.sort puts NaN last: each step's seeds come first and are drawn by an index < its count.
+    packed = np.sort(values, axis=0)
+    rng = np.random.default_rng(seed)
+    draws = rng.integers(0, counts, size=(resamples, *values.shape))
+    drawn = np.take_along_axis(packed[None], draws, axis=1)
+    kept = np.arange(len(values))[:, None] < counts  # resample as many seeds as the step has
+    means = np.where(kept, drawn, 0.0).sum(axis=1) / counts
+    tail = (1 - confidence) / 2
+    low, high = np.quantile(means, [tail, 1 - tail], axis=0)
+    return np.nanmean(values, axis=0), low, high, counts
+
+
+def learning_curves(runs: Sequence[Run], confidence: float = 0.95, seed: int = 0) -> list[Curve]:
+    """One curve per environment and variant, on the union of its seeds' evaluated steps."""
+    groups = defaultdict(list)
+    for run in runs:
+        groups[run.env, run.variant].append(run)
+    curves = []
+    for (env, variant), members in sorted(
+        groups.items(), key=lambda item: (env_order(item[0][0]), VARIANTS.index(item[0][1]))
+    ):
+        steps = np.unique(np.concatenate([run.steps for run in members]))
+        values = np.full((len(members), len(steps)), np.nan)
+        for row, run in zip(values, members, strict=True):
+            row[np.searchsorted(steps, run.steps)] = run.returns
+        stats = bootstrap_ci(values, confidence, seed=seed)
+        curves.append(Curve(env, variant, steps.astype(int), *stats))
+    return curves
+
+
+def plot_curves(curves: Sequence[Curve], path: str | os.PathLike, confidence: float = 0.95) -> Path:
+    """Draw the curves to a PNG: one panel per environment, one line per variant, CI shaded."""
+    # matplotlib is an optional dependency (the "plot" extra); its object API needs no backend.
+    from matplotlib import colormaps
+    from matplotlib.figure import Figure
+
+    envs = list(dict.fromkeys(curve.env for curve in curves))
+    figure = Figure(figsize=(5.5 * len(envs), 4.0), layout="constrained")
+    axes = figure.subplots(1, len(envs), squeeze=False)[0]
+    # tab20 alternates dark and light shades of a hue: dark ones first keeps neighbours apart.
+    palette = colormaps["tab20"].colors
+    colors = dict(zip(VARIANTS, palette[0::2] + palette[1::2], strict=False))
+    for ax, env in zip(axes, envs, strict=True):
+        for curve in (c for c in curves if c.env == env):
+            color = colors.get(curve.variant)
+            ax.plot(curve.steps, curve.mean, color=color, label=curve.variant)
+            ax.fill_between(curve.steps, curve.low, curve.high, color=color, alpha=0.2, lw=0)
+        ax.set(title=env_title(env), xlabel="environment steps", ylabel="evaluation return")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize="small", title=f"mean, {confidence:.0%} CI over seeds")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=120)
+    return path
+
+
+def value_at(curve: Curve, step: int) -> tuple[int, float, float, int] | None:
+    """``(evaluated step, mean, CI half-width, seeds)`` at the last evaluation at or before
+    ``step``, or None if the curve starts later."""
+    j = int(np.searchsorted(curve.steps, step, side="right")) - 1
+    if j < 0:
+        return None
+    half = (curve.high[j] - curve.low[j]) / 2
+    return int(curve.steps[j]), float(curve.mean[j]), float(half), int(curve.seeds[j])
+
+
+def markdown_table(
+    curves: Sequence[Curve], steps: Sequence[int] = DEFAULT_STEPS, confidence: float = 0.95
+) -> str:
+    """A markdown table per environment: mean ± CI half-width (and seeds) at each step."""
+    lines = [
+        f"Mean evaluation return over seeds ± half the width of its {confidence:.0%} bootstrap "
+        "confidence interval, n = seeds, at the last evaluation at or before each step "
+        "(named when it is not that step)."
+    ]
+    for env in dict.fromkeys(curve.env for curve in curves):
+        lines += ["", f"### {env_title(env)}", ""]
+        lines.append("| variant | " + " | ".join(f"step {step}" for step in steps) + " |")
+        lines.append("|---|" + "---|" * len(steps))
+        for curve in (c for c in curves if c.env == env):
+            cells = []
+            for step in steps:
+                found = value_at(curve, step)
+                if found is None:
+                    cells.append("-")
+                    continue
+                at, mean, half, seeds = found
+                where = "" if at == step else f", at {at}"
+                cells.append(f"{mean:.1f} ± {half:.1f} (n={seeds}{where})")
+            lines.append(f"| {curve.variant} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def summarize(
+    sweep_dirs: Iterable[str | os.PathLike],
+    out_dir: str | os.PathLike,
+    steps: Sequence[int] = DEFAULT_STEPS,
+    name: str = "curves",
+) -> tuple[Path, Path]:
+    """Plot the runs under ``sweep_dirs`` to ``<out_dir>/<name>.png`` and tabulate them in
+    ``<out_dir>/<name>.md`` (which shows the plot too); return both paths."""
+    runs = find_runs(sweep_dirs)
+    curves = learning_curves(runs)
+    png = plot_curves(curves, Path(out_dir) / f"{name}.png")
+    table = Path(out_dir) / f"{name}.md"
+    header = f"![learning curves]({png.name})\n\n{len(runs)} runs.\n\n"
+    table.write_text(header + markdown_table(curves, steps))
+    return png, table

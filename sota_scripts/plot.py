@@ -1,0 +1,51 @@
+"""Learning curves and a results table of one or more sweeps, as in the seed's Fig. 4-5.
+
+    python sota_scripts/plot.py multirun/2026-01-01_12-00-00
+    python sota_scripts/plot.py SWEEP [SWEEP ...] --out results --steps 1000,9000,24000,49000
+
+Every run under the sweep directories (a directory with ``eval.csv`` and ``.hydra/config.yaml``)
+counts once; runs are grouped by environment and variant (TD3, DynE-TD3, iso-TD3, iso-log-TD3,
+iso-harmonic-TD3, relaxed-TD3, and ``-enc`` for ``iso.target=both``). Writes ``<name>.png`` (mean
+and 95% bootstrap CI over seeds, one panel per environment) and ``<name>.md`` (the table at
+``--steps``) into ``--out`` (default: the first sweep directory), and prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from dyne_torchrl.results import DEFAULT_STEPS, ResultsError, summarize
+
+
+def step_list(text: str) -> list[int]:
+    try:
+        return [int(float(step)) for step in text.split(",")]  # float: accepts 5e4
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"expected comma-separated steps, got {text!r}") from err
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("sweep_dirs", nargs="+", type=Path, help="directories holding runs")
+    parser.add_argument("--out", type=Path, help="output directory (default: the first sweep)")
+    parser.add_argument(
+        "--steps",
+        type=step_list,
+        default=list(DEFAULT_STEPS),
+        help="table steps, comma-separated (default: %(default)s)",
+    )
+    parser.add_argument("--name", default="curves", help="file name of the PNG and the table")
+    args = parser.parse_args(argv)
+    try:
+        png, table = summarize(
+            args.sweep_dirs, args.out or args.sweep_dirs[0], args.steps, args.name
+        )
+    except ResultsError as err:
+        raise SystemExit(f"error: {err}") from err
+    print(table.read_text())
+    print(f"Wrote {png} and {table}")
+
+
+if __name__ == "__main__":
+    main()

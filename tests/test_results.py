@@ -1,0 +1,216 @@
+"""Results of sweeps (``dyne_torchrl.results``, ``sota_scripts/plot.py``) on synthetic runs."""
+
+import importlib.util
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from omegaconf import OmegaConf
+
+from dyne_torchrl.checkpoint import write_eval_log
+from dyne_torchrl.results import (
+    VARIANTS,
+    ResultsError,
+    bootstrap_ci,
+    find_runs,
+    learning_curves,
+    markdown_table,
+    summarize,
+    variant_name,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def write_run(sweep, env, agent, seed, returns, steps=None, kind=None, target="decoder"):
+    """A run directory as dyne_td3.py leaves it: eval.csv and .hydra/config.yaml."""
+    run = sweep / env / agent / f"iso-{kind}-{target}" / f"seed{seed}"
+    (run / ".hydra").mkdir(parents=True)
+    config = {
+        "env": {"name": env},
+        "agent": {"name": agent},
+        "iso": {"kind": kind, "target": target},
+        "seed": seed,
+        # Saved unresolved by Hydra, and unresolvable outside a Hydra run: must not be read.
+        "cache_dir": "${hydra:runtime.cwd}/.dyne_cache",
+    }
+    (run / ".hydra" / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(config)))
+    steps = range(0, 1000 * len(returns), 1000) if steps is None else steps
+    write_eval_log(run, list(zip(steps, returns, strict=True)))
+    return run
+
+
+@pytest.mark.parametrize(
+    ("agent", "kind", "target", "name"),
+    [
+        ("td3", None, "decoder", "TD3"),
+        ("td3", "iso", "both", "TD3"),  # TD3 ignores the iso group
+        ("dyne_td3", None, "decoder", "DynE-TD3"),
+        ("dyne_td3", None, "both", "DynE-TD3"),
+        ("dyne_td3", "iso", "decoder", "iso-TD3"),
+        ("dyne_td3", "log", "decoder", "iso-log-TD3"),
+        ("dyne_td3", "harmonic", "decoder", "iso-harmonic-TD3"),
+        ("dyne_td3", "relaxed", "decoder", "relaxed-TD3"),
+        ("dyne_td3", "iso", "both", "iso-enc-TD3"),  # the seed's Fig. 5
+        ("dyne_td3", "log", "both", "iso-log-enc-TD3"),
+        ("dyne_td3", "iso", "encoder", "iso-enc-only-TD3"),
+    ],
+)
+def test_variants_are_named_as_in_the_seed(agent, kind, target, name):
+    assert variant_name(agent, kind, target) == name
+    assert name in VARIANTS
+
+
+def test_unknown_variants_are_rejected():
+    assert len(set(VARIANTS)) == len(VARIANTS)
+    with pytest.raises(ResultsError, match=r"iso\.kind"):
+        variant_name("dyne_td3", "quadratic")
+    with pytest.raises(ResultsError, match="agent"):
+        variant_name("ppo", None)
+
+
+def test_bootstrap_ci_contains_the_mean_and_shrinks_with_more_seeds():
+    values = np.random.default_rng(1).normal(-20.0, 5.0, size=(40, 200))
+    few_mean, few_low, few_high, few_n = bootstrap_ci(values[:3])
+    many_mean, many_low, many_high, many_n = bootstrap_ci(values)
+    np.testing.assert_allclose(few_mean, values[:3].mean(axis=0))
+    assert (few_low <= few_mean).all() and (few_mean <= few_high).all()
+    assert (many_low <= many_mean).all() and (many_mean <= many_high).all()
+    # The CI of a mean narrows as 1/sqrt(seeds): about 3.7x from 3 to 40 seeds, on average over
+    # steps (3 seeds can happen to agree closely at one step).
+    assert (many_high - many_low).mean() < 0.5 * (few_high - few_low).mean()
+    assert (few_n == 3).all() and (many_n == 40).all()
+
+
+def test_bootstrap_ci_is_exact_on_small_cases_and_reproducible():
+    same = np.tile([[-30.0, -20.0, -10.0]], (3, 1))
+    mean, low, high, _ = bootstrap_ci(same)
+    np.testing.assert_allclose(mean, same[0])
+    np.testing.assert_allclose(high - low, 0.0, atol=1e-12)
+    # Two seeds 0 and 1: resampled means are 0, 0.5, 1 with probability 1/4, 1/2, 1/4.
+    _, low, high, _ = bootstrap_ci(np.array([[0.0], [1.0]]))
+    assert (low[0], high[0]) == (0.0, 1.0)
+    values = np.random.default_rng(2).normal(size=(3, 4))
+    for first, second in zip(bootstrap_ci(values), bootstrap_ci(values), strict=True):
+        np.testing.assert_array_equal(first, second)
+
+
+def test_bootstrap_ci_uses_the_seeds_a_step_has():
+    values = np.array([[1.0, 2.0, 5.0], [3.0, np.nan, 7.0]])
+    mean, low, high, seeds = bootstrap_ci(values)
+    np.testing.assert_allclose(mean, [2.0, 2.0, 6.0])
+    assert seeds.tolist() == [2, 1, 2]
+    assert low[1] == high[1] == 2.0
+    assert (low[2], high[2]) == (5.0, 7.0)
+
+
+@pytest.fixture
+def sweep(tmp_path):
+    """TD3 and DynE-TD3, 3 seeds each, one DynE seed shorter; iso-TD3 on a second env."""
+    td3 = {0: [-40.0, -30.0, -20.0, -10.0], 1: [-42.0, -28.0, -18.0, -12.0], 2: [-44, -32, -19, -8]}
+    dyne = {0: [-40.0, -20.0, -10.0, -5.0], 1: [-38.0, -22.0, -12.0, -7.0], 2: [-39.0, -21.0]}
+    for seed, returns in td3.items():
+        write_run(tmp_path / "a", "reacher_vertical", "td3", seed, returns)
+    for seed, returns in dyne.items():
+        write_run(tmp_path / "b", "reacher_vertical", "dyne_td3", seed, returns)
+    write_run(tmp_path / "b", "reacher_turn", "dyne_td3", 0, [-200.0, -150.0], kind="iso")
+    return tmp_path, td3, dyne
+
+
+def test_curves_average_the_seeds_each_step_has(sweep):
+    root, _, dyne = sweep
+    runs = find_runs([root / "a", root / "b"])
+    assert len(runs) == 7
+    curves = learning_curves(runs)
+    assert [(c.env, c.variant) for c in curves] == [
+        ("reacher_vertical", "TD3"),
+        ("reacher_vertical", "DynE-TD3"),
+        ("reacher_turn", "iso-TD3"),
+    ]
+    dyne_curve = curves[1]
+    assert dyne_curve.steps.tolist() == [0, 1000, 2000, 3000]
+    assert dyne_curve.seeds.tolist() == [3, 3, 2, 2]
+    assert dyne_curve.mean[1] == pytest.approx(np.mean([r[1] for r in dyne.values()]))
+    assert dyne_curve.mean[2] == pytest.approx((dyne[0][2] + dyne[1][2]) / 2)
+
+
+def test_markdown_table_holds_the_means_at_the_last_evaluation_not_beyond(sweep):
+    root, td3, dyne = sweep
+    table = markdown_table(learning_curves(find_runs([root])), steps=[1000, 2500, 3000])
+    rows = {line.split(" | ")[0].strip("| "): line for line in table.splitlines()}
+    assert "| variant | step 1000 | step 2500 | step 3000 |" in table
+    td3_1000 = np.mean([r[1] for r in td3.values()])
+    td3_2000 = np.mean([r[2] for r in td3.values()])
+    dyne_3000 = np.mean([dyne[0][3], dyne[1][3]])
+    assert f"| {td3_1000:.1f} ± " in rows["TD3"] and "(n=3) |" in rows["TD3"]
+    assert f"| {td3_2000:.1f} ± " in rows["TD3"] and "(n=3, at 2000) |" in rows["TD3"]
+    assert rows["DynE-TD3"].endswith(f"| {dyne_3000:.1f} ± 1.0 (n=2) |")
+    # ReacherTurn was evaluated up to 1000 steps: later columns say so.
+    assert rows["iso-TD3"].endswith("| -150.0 ± 0.0 (n=1, at 1000) |")
+    assert table.index("### ReacherVertical-v2") < table.index("### ReacherTurn-v2")
+
+
+def test_summarize_writes_the_plot_and_the_table(sweep):
+    root, _, _ = sweep
+    png, table = summarize([root], root / "out", name="fig")
+    assert png == root / "out" / "fig.png" and png.stat().st_size > 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert table.read_text().startswith("![learning curves](fig.png)")
+
+
+def test_runs_of_a_sweep_count_once(sweep):
+    root, _, _ = sweep
+    assert len(find_runs([root, root / "a"])) == 7  # a directory inside another: same runs
+    write_run(root / "c", "reacher_vertical", "td3", 0, [-1.0])
+    with pytest.raises(ResultsError, match="both TD3 seed 0"):
+        find_runs([root])
+
+
+def test_no_runs_is_an_error(tmp_path):
+    with pytest.raises(ResultsError, match="No runs found"):
+        find_runs([tmp_path])
+    with pytest.raises(ResultsError, match="not a directory"):
+        find_runs([tmp_path / "missing"])
+
+
+@pytest.mark.parametrize(
+    "content",
+    [
+        "step,return\n0,-10\n1000,oops\n",
+        "step,return\n0,-10\n1000\n",
+        "a,b\n1,2\n",
+        "step,return\n",
+    ],
+    ids=["not-a-number", "short-row", "other-columns", "no-rows"],
+)
+def test_a_corrupt_eval_log_is_named(tmp_path, content):
+    run = write_run(tmp_path, "reacher_vertical", "td3", 0, [-1.0])
+    (run / "eval.csv").write_text(content)
+    with pytest.raises(ResultsError, match=re.escape(f"{run / 'eval.csv'} is corrupt")):
+        find_runs([tmp_path])
+
+
+def test_a_run_without_its_hydra_config_is_named(tmp_path):
+    run = write_run(tmp_path, "reacher_vertical", "td3", 0, [-1.0])
+    (run / ".hydra" / "config.yaml").unlink()
+    with pytest.raises(ResultsError, match=r"no \.hydra/config\.yaml"):
+        find_runs([tmp_path])
+
+
+def _plot_script():
+    spec = importlib.util.spec_from_file_location("plot_script", ROOT / "sota_scripts" / "plot.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_plot_script(sweep, capsys):
+    root, _, _ = sweep
+    _plot_script().main([str(root / "a"), str(root / "b"), "--out", str(root), "--steps", "1e3"])
+    printed = capsys.readouterr().out
+    assert "| variant | step 1000 |" in printed and "DynE-TD3" in printed
+    assert (root / "curves.png").stat().st_size > 0 and (root / "curves.md").exists()
+    (root / "empty").mkdir()
+    with pytest.raises(SystemExit, match="No runs found"):
+        _plot_script().main([str(root / "empty")])
