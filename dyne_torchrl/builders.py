@@ -135,9 +135,20 @@ def make_replay_buffer(cfg: DictConfig, device: torch.device) -> TensorDictRepla
 
 
 def make_optimizers(cfg: DictConfig, loss: TD3Loss):
-    """Adam for the critic and the actor (the reference's lr 1e-3 each)."""
-    critic = torch.optim.Adam(loss.qvalue_network_params.values(True, True), lr=cfg.agent.lr_critic)
-    actor = torch.optim.Adam(loss.actor_network_params.values(True, True), lr=cfg.agent.lr_actor)
+    """Adam for the critic and the actor (the reference's lr 1e-3 each).
+
+    The fused kernel does the same maths as the default one in one pass over all parameters.
+    """
+
+    def trainable(params):
+        return [p for p in params.values(True, True) if p.requires_grad]
+
+    critic = torch.optim.Adam(
+        trainable(loss.qvalue_network_params), lr=cfg.agent.lr_critic, fused=True
+    )
+    actor = torch.optim.Adam(
+        trainable(loss.actor_network_params), lr=cfg.agent.lr_actor, fused=True
+    )
     return critic, actor
 
 

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import yaml
 from omegaconf import OmegaConf
 
 from dyne_envs import TASKS
@@ -110,7 +111,10 @@ def read_run(eval_file: Path) -> Run:
             f"{eval_file} has no {config_file.relative_to(run_dir)} beside it, so its variant "
             "is unknown. Point the plot at Hydra run directories."
         )
-    config = OmegaConf.load(config_file)
+    try:
+        config = OmegaConf.load(config_file)
+    except (OSError, yaml.YAMLError) as err:
+        raise ResultsError(f"{config_file} cannot be read ({err}).") from err
 
     def get(key: str, default=None):
         # Only the keys needed: others (e.g. cache_dir) interpolate Hydra's runtime, absent here.
@@ -127,12 +131,12 @@ def read_run(eval_file: Path) -> Run:
     except (KeyError, TypeError, ValueError, csv.Error) as err:
         raise ResultsError(
             f"{eval_file} is corrupt ({type(err).__name__}: {err}); expected rows of "
-            "step,return under that header. Delete the run or rerun it with resume=true."
+            "step,return under that header. Remove that run or run it again."
         ) from err
     if not len(history) or (np.diff(history[:, 0]) <= 0).any():
         raise ResultsError(
-            f"{eval_file} is corrupt: it has no rows, or its steps do not increase. Delete the run "
-            "or rerun it with resume=true."
+            f"{eval_file} is corrupt: it has no rows, or its steps do not increase. Remove that "
+            "run or run it again."
         )
     return Run(run_dir, env, variant, int(seed), history[:, 0].astype(int), history[:, 1])
 

@@ -142,13 +142,13 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
             stored = batch if agent.plan_returns is None else agent.plan_returns(batch)
             if stored is not None:
                 replay_buffer.extend(stored.reshape(-1).select(*agent.stored_keys))
+            out = {}
             for _ in range(int(batch.numel() * cfg.agent.utd_ratio)):
                 if len(replay_buffer) < cfg.agent.batch_size:
                     break
                 out = update(replay_buffer.sample().to(device), updates)
                 updates += 1
-            if updates:
-                metrics.update({f"train/{k}": float(v) for k, v in out.items()})
+            metrics.update({f"train/{k}": float(v) for k, v in out.items()})
             check_finite(metrics, steps)
             rate = (steps - start_steps) / (time.perf_counter() - start)
             metrics["time/steps_per_s"] = rate

@@ -32,7 +32,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--steps",
         type=step_list,
-        default=list(DEFAULT_STEPS),
+        default=",".join(map(str, DEFAULT_STEPS)),
         help="table steps, comma-separated (default: %(default)s)",
     )
     parser.add_argument("--name", default="curves", help="file name of the PNG and the table")

@@ -24,8 +24,8 @@ import os
 import shlex
 import subprocess
 import sys
-from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 from dyne_torchrl.results import DEFAULT_STEPS, summarize
 
@@ -33,8 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = "sota_scripts/dyne_td3.py"
 
 
-@dataclass(frozen=True)
-class Budget:
+class Budget(NamedTuple):
     """Raw env steps per environment, evaluation period, table steps, and the wall-clock limit
     of one run under submitit (whose default, 60 minutes, would kill most runs)."""
 
@@ -144,8 +143,20 @@ def run_commands(
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--figure", type=int, choices=sorted(FIGURES), required=True)
-    parser.add_argument("--budget", choices=sorted(BUDGETS), default="quick")
+    parser.add_argument(
+        "--figure",
+        type=int,
+        choices=sorted(FIGURES),
+        required=True,
+        help="4: iso, iso-log, iso-harmonic on the decoder; 5: iso against iso-enc",
+    )
+    parser.add_argument(
+        "--budget",
+        choices=sorted(BUDGETS),
+        default="quick",
+        help="paper: ReacherVertical 5e4 and ReacherTurn 1e6 steps; quick (default): "
+        "ReacherVertical 2.5e4 steps",
+    )
     parser.add_argument(
         "--launcher",
         choices=["basic", "joblib", "submitit_local", "submitit_slurm"],

@@ -191,9 +191,13 @@ def test_a_corrupt_eval_log_is_named(tmp_path, content):
         find_runs([tmp_path])
 
 
-def test_a_run_without_its_hydra_config_is_named(tmp_path):
+def test_a_run_without_a_readable_hydra_config_is_named(tmp_path):
     run = write_run(tmp_path, "reacher_vertical", "td3", 0, [-1.0])
-    (run / ".hydra" / "config.yaml").unlink()
+    config = run / ".hydra" / "config.yaml"
+    config.write_text("env: [unclosed\n")
+    with pytest.raises(ResultsError, match=re.escape(f"{config} cannot be read")):
+        find_runs([tmp_path])
+    config.unlink()
     with pytest.raises(ResultsError, match=r"no \.hydra/config\.yaml"):
         find_runs([tmp_path])
 

@@ -34,7 +34,9 @@ class PlanReturns:
     Call it on collector batches (time last: ``[T]`` or ``[N, T]``) in order; it returns the flat
     steps whose plan has closed, with ``("next", reward)`` the discounted plan return,
     ``"next"`` entries taken where the next plan starts, ``steps_to_next_obs`` and the raw reward
-    kept as ``("next", "step_reward")``. Steps of a plan still running wait for the next batch.
+    kept as ``("next", "step_reward")``. Steps of a plan still running wait for the next batch
+    (they are not checkpointed: a resumed run starts a new episode, and with the default
+    100-step batches and k = 4 no plan is open at a checkpoint).
     """
 
     def __init__(self, k: int, gamma: float, plan_step_key="plan_step", reward_key="reward"):
@@ -57,10 +59,6 @@ class PlanReturns:
         if not closed:
             return None
         return torch.cat(closed, 0) if len(closed) > 1 else closed[0]
-
-    def state_dict(self) -> dict:
-        """Steps of unfinished plans, so a resumed run loses none."""
-        return {"pending": [None if p is None else p.to_dict() for p in self._pending]}
 
     def _split(self, row: TensorDictBase):
         plan_step = row.get(self.plan_step_key).reshape(-1)

@@ -79,6 +79,15 @@ def test_wandb_logs_offline(tmp_path, monkeypatch):
     assert runs and any(runs[0].glob("*.wandb"))
 
 
+def test_tensorboard_logger_and_final_video(tmp_path):
+    cfg = _config(["agent=td3", "logger=tensorboard", "video=true", *TINY_AGENT])
+    cfg.cache_dir = str(tmp_path)
+    _script().run(cfg, tmp_path)
+    assert list((tmp_path / "logs").rglob("events.out.tfevents.*"))
+    video = tmp_path / "final.mp4"
+    assert video.exists() and video.stat().st_size > 10_000
+
+
 def test_unknown_config_values_list_the_options():
     with pytest.raises(HydraException, match="reacher_turn"):
         _config(["env=reacher_sideways"])
