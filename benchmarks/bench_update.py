@@ -3,7 +3,8 @@
 Run: ``python benchmarks/bench_update.py [--updates 300] [--rounds 3]``.
 
 Shapes (SPEC §8): batch 100, 400-300 ReLU networks, twin critics, actor every 2nd update,
-11-d states, 2-d (latent) actions, k = 4. Rows, each the median over interleaved rounds:
+11-d states, 2-d (latent) actions, k = 4. Rows, each the best of the per-round medians of
+interleaved rounds:
 (a) baseline: TD3 in the style of the TD3 authors' reference code, written here: nn.Sequential
     MLPs, torch.optim.Adam with default options, targets updated by a Python loop over
     parameters, a tensor replay buffer sampled by index;

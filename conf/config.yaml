@@ -11,7 +11,7 @@ defaults:
   - _self_
 
 seed: 0
-total_steps: 50000    # raw env steps
+total_steps: ${env.total_steps}  # raw env steps: 5e4 Vertical, 1e6 Turn
 eval_every: 1000      # raw env steps between evaluations (and checkpoints)
 eval_episodes: 10     # deterministic episodes per evaluation
 device: auto          # auto: cuda when present, else cpu

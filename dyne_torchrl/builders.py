@@ -41,13 +41,25 @@ def check_agent(cfg: DictConfig) -> str:
     return name
 
 
-def make_rl_env(cfg: DictConfig, decoder=None, num_envs: int | None = None, seed: int = 0):
-    """The env of ``cfg.env`` and ``cfg.obs``, with the plan state when acting via a decoder."""
+def make_rl_env(
+    cfg: DictConfig, decoder=None, num_envs: int | None = None, seed: int = 0, device=None
+):
+    """The env of ``cfg.env`` and ``cfg.obs``, with the plan state when acting via a decoder.
+
+    ``device`` is where its tensors live: the policy's device for envs that ``rollout`` drives
+    directly (evaluation, videos); collectors move data themselves.
+    """
+    if cfg.obs.name != "state":
+        raise ValueError(
+            f"obs={cfg.obs.name} is not wired into the RL scripts yet (issue 8): the pixel "
+            "embedding is in dyne_torchrl.pixel_embedding. Use obs=state."
+        )
     env = make_env(
         cfg.env.name,
         obs=cfg.obs.name,
         num_envs=num_envs,
         seed=seed,
+        device=device,
         max_episode_steps=cfg.env.max_episode_steps,
     )
     if decoder is not None:

@@ -29,6 +29,8 @@ class CheckpointError(RuntimeError):
 def _replace_dir(tmp: Path, final: Path) -> None:
     old = final.with_name(final.name + ".old")
     if final.exists():
+        # A leftover of a swap killed after its second rename: ``final`` is complete.
+        shutil.rmtree(old, ignore_errors=True)
         os.replace(final, old)
     os.replace(tmp, final)
     shutil.rmtree(old, ignore_errors=True)

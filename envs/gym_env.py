@@ -2,7 +2,8 @@
 
 ``gymnasium.make("dyne/ReacherVertical-v2")`` after ``import dyne_envs`` (or
 ``gymnasium.make("dyne_envs:dyne/ReacherVertical-v2")`` without it). Episodes are 100 steps and
-end by truncation only; ``render_mode="rgb_array"`` returns frames of the ``track`` camera.
+end by truncation only, through the TimeLimit that ``gymnasium.make`` adds (a directly built
+``ReacherGymEnv`` never ends); ``render_mode="rgb_array"`` returns frames of the ``track`` camera.
 """
 
 from __future__ import annotations

@@ -57,7 +57,8 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
     """Train the agent of ``cfg`` with outputs in ``run_dir``; return the last eval return."""
     device = resolve_device(cfg.device)
     agent_name = check_agent(cfg)
-    if (run_dir / CHECKPOINT).exists() and not cfg.resume:
+    checkpoints = [run_dir / CHECKPOINT, run_dir / f"{CHECKPOINT}.old"]
+    if any(path.exists() for path in checkpoints) and not cfg.resume:
         raise FileExistsError(
             f"{run_dir} already holds a checkpoint. Pass resume=true to continue that run, or "
             "choose another directory with hydra.run.dir=..."
@@ -75,7 +76,7 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
     timings["time/embedding_s"] = time.perf_counter() - start
 
     train_env = make_rl_env(cfg, decoder, seed=cfg.seed)
-    eval_env = make_rl_env(cfg, decoder, num_envs=cfg.eval_episodes, seed=EVAL_SEED)
+    eval_env = make_rl_env(cfg, decoder, num_envs=cfg.eval_episodes, seed=EVAL_SEED, device=device)
     agent = make_agent(cfg, train_env, decoder)
     agent.loss.to(device)
     replay_buffer = make_replay_buffer(cfg, device)
@@ -146,7 +147,7 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
             for _ in range(int(batch.numel() * cfg.agent.utd_ratio)):
                 if len(replay_buffer) < cfg.agent.batch_size:
                     break
-                out = update(replay_buffer.sample().to(device), updates)
+                out = update(replay_buffer.sample(), updates)  # the storage is on `device`
                 updates += 1
             metrics.update({f"train/{k}": float(v) for k, v in out.items()})
             check_finite(metrics, steps)
@@ -164,7 +165,7 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
         timings["time/training_s"] = time.perf_counter() - start
     log_metrics(logger, timings, steps)
     if cfg.video:
-        video_env = make_rl_env(cfg, decoder, seed=EVAL_SEED)
+        video_env = make_rl_env(cfg, decoder, seed=EVAL_SEED, device=device)
         record_video(agent.policy, video_env, run_dir / "final.mp4", cfg.env.max_episode_steps)
     log.info("Final evaluation return %.2f at step %d (%s)", last_eval, steps, run_dir)
     return last_eval

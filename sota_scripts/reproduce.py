@@ -67,7 +67,7 @@ FIGURES = {
     5: {
         "td3": ["agent=td3"],
         "dyne_td3": ["agent=dyne_td3", "iso=none,iso"],
-        # Its own sweep directory: Hydra's run subdirectory names iso but not iso.target.
+        # A multirun of its own: iso.target is not swept together with the decoder variants.
         "dyne_td3-iso_enc": ["agent=dyne_td3", "iso=iso", "iso.target=both"],
     },
 }

@@ -1,4 +1,4 @@
 # ReacherTurn-v2 (SPEC §1): turn a spinner until its tip reaches the target.
 name: reacher_turn
 max_episode_steps: 100
-num_envs: 1
+total_steps: 1000000  # raw env steps (SPEC §5: the DynE notebook's budget)

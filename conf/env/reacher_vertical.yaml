@@ -1,4 +1,4 @@
 # ReacherVertical-v2 (SPEC §1): reach a target in the arm's vertical plane.
 name: reacher_vertical
 max_episode_steps: 100
-num_envs: 1
+total_steps: 50000  # raw env steps (SPEC §5: the DynE notebook's budget)
