@@ -74,7 +74,7 @@ def main() -> None:
     parser.add_argument("--task", default="reacher_vertical")
     parser.add_argument("--steps", type=int, default=1500, help="batched steps per measurement")
     parser.add_argument("--num-envs", type=int, default=8)
-    parser.add_argument("--rounds", type=int, default=3, help="best of this many, interleaved")
+    parser.add_argument("--rounds", type=int, default=5, help="best of this many, interleaved")
     args = parser.parse_args()
     torch.set_num_threads(1)  # a rollout worker's setting; these envs are single-threaded
 
