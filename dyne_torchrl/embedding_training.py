@@ -209,7 +209,7 @@ class TrainedEmbedding:
     metrics: dict[str, dict[str, float]]
 
 
-def _forked_rng(device: torch.device):
+def forked_rng(device: torch.device):
     # Training seeds the global RNG; forking it keeps the caller's random stream the same
     # whether the embedding was trained or read from the cache.
     if device.type == "cpu":
@@ -412,6 +412,18 @@ def _load_state(module: torch.nn.Module, file: Path, device: torch.device) -> No
     module.load_state_dict(torch.load(file, map_location=device, weights_only=True))
 
 
+def load_decoder_artifact(
+    path: Path, manifest: dict[str, Any], k: int, hidden: int, layers: int, device: torch.device
+) -> tuple[ActionDecoder, dict[str, float], Path]:
+    """A decoder artifact's d_a (``decoder.pt``), its metrics and its directory."""
+    info = manifest["info"]
+    decoder = ActionDecoder(
+        info["action_dim"], k, info["embed_dim"], hidden=hidden, layers=layers
+    ).to(device)
+    _load_state(decoder, path / "decoder.pt", device)
+    return decoder, json.loads((path / "metrics.json").read_text()), path
+
+
 def train_or_load_embedding(
     config: EmbeddingConfig, cache_dir: str | os.PathLike, device: str | torch.device = "cpu"
 ) -> TrainedEmbedding:
@@ -438,7 +450,7 @@ def train_or_load_embedding(
     def build_encoder(path: Path) -> dict[str, Any]:
         windows = data()
         start = time.perf_counter()
-        with _forked_rng(device):
+        with forked_rng(device):
             encoder, predictor, metrics = train_encoder(config, windows, device)
         metrics["seconds"] = time.perf_counter() - start
         _save(path, config, metrics, encoder=encoder, predictor=predictor)
@@ -471,23 +483,16 @@ def train_or_load_embedding(
     def build_decoder(path: Path) -> dict[str, Any]:
         windows = data()
         start = time.perf_counter()
-        with _forked_rng(device):
+        with forked_rng(device):
             decoder, metrics = train_decoder(config, encoder, windows, device)
         metrics["seconds"] = time.perf_counter() - start
         _save(path, config, metrics, decoder=decoder)
         return {"action_dim": decoder.action_dim, "embed_dim": decoder.embed_dim}
 
     def load_decoder(path: Path, manifest: dict[str, Any]):
-        info = manifest["info"]
-        decoder = ActionDecoder(
-            info["action_dim"],
-            config.k,
-            info["embed_dim"],
-            hidden=config.hidden,
-            layers=config.dec_layers,
-        ).to(device)
-        _load_state(decoder, path / "decoder.pt", device)
-        return decoder, json.loads((path / "metrics.json").read_text()), path
+        return load_decoder_artifact(
+            path, manifest, config.k, config.hidden, config.dec_layers, device
+        )
 
     decoder, decoder_metrics, decoder_dir = build_or_load(
         cache_dir, "decoder", config.decoder_key(), build_decoder, load_decoder

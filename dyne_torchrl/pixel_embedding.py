@@ -41,8 +41,9 @@ from dyne_torchrl.data.windows import WindowDataset
 from dyne_torchrl.embedding_training import (
     ACTION_BOUND,
     EmbeddingConfig,
-    _forked_rng,
+    forked_rng,
     isometric_losses,
+    load_decoder_artifact,
     total_loss,
     train_decoder,
     window_sampler,
@@ -395,7 +396,7 @@ def train_or_load_pixel_embedding(
         renders = path / "renders" if render_dir is None else Path(render_dir)
         logger.info("SA-DynE reconstructions are written to %s", renders)
         start = time.perf_counter()
-        with _forked_rng(device):
+        with forked_rng(device):
             model, history = train_state_action_dyne(config, windows, device, renders)
         torch.save(model.state_dict(), path / "model.pt")
         _save_config(path, config, {"history": history, "seconds": time.perf_counter() - start})
@@ -416,7 +417,7 @@ def train_or_load_pixel_embedding(
         # d_a only sees action sequences: the pixels are never read.
         windows = WindowDataset(data().action_windows(), TensorDict())
         start = time.perf_counter()
-        with _forked_rng(device):
+        with forked_rng(device):
             decoder, metrics = train_decoder(action_config, encoder, windows, device)
         metrics["seconds"] = time.perf_counter() - start
         torch.save(decoder.state_dict(), path / "decoder.pt")
@@ -424,14 +425,9 @@ def train_or_load_pixel_embedding(
         return {"action_dim": decoder.action_dim, "embed_dim": decoder.embed_dim}
 
     def load_decoder(path: Path, manifest: dict[str, Any]):
-        info = manifest["info"]
-        decoder = ActionDecoder(
-            info["action_dim"], config.k, info["embed_dim"], config.hidden, config.dec_layers
-        ).to(device)
-        decoder.load_state_dict(
-            torch.load(path / "decoder.pt", map_location=device, weights_only=True)
+        return load_decoder_artifact(
+            path, manifest, config.k, config.hidden, config.dec_layers, device
         )
-        return decoder, json.loads((path / "metrics.json").read_text()), path
 
     decoder, decoder_metrics, decoder_dir = build_or_load(
         cache_dir, "sa_dyne_decoder", config.decoder_key(), build_decoder, load_decoder

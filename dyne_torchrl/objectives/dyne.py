@@ -5,10 +5,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
+import torch
 from tensordict import NestedKey, TensorDict, TensorDictBase
 from torchrl.objectives import LossModule
 
 from dyne_torchrl.modules.action_embedding import ActionEncoder, DynamicsPredictor
+
+
+def gaussian_kl(mean: torch.Tensor, logvar: torch.Tensor) -> torch.Tensor:
+    """``KL(N(mu, diag sigma^2) || N(0, I))`` per sample, summed over the last dimension (eq. 2)."""
+    return 0.5 * (logvar.exp() + mean.pow(2) - 1.0 - logvar).sum(-1)
 
 
 class DynELoss(LossModule):
@@ -96,7 +102,7 @@ class DynELoss(LossModule):
         prediction = error.pow(2).mean(-1)
         mean = td.get(self.tensor_keys.latent_mean)
         logvar = td.get(self.tensor_keys.latent_logvar)
-        kl = 0.5 * (logvar.exp() + mean.pow(2) - 1.0 - logvar).sum(-1)
+        kl = gaussian_kl(mean, logvar)
         return TensorDict(
             {
                 "loss_prediction": self._reduce_loss(prediction),

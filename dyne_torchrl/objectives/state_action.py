@@ -12,6 +12,7 @@ from torch.nn import functional as F
 from torchrl.objectives import LossModule
 
 from dyne_torchrl.modules.state_action import StateActionDynE, pixels_to_unit
+from dyne_torchrl.objectives.dyne import gaussian_kl
 
 
 def sawtooth_kl_schedule(epoch: int, period: int = 100, constant_after: int = 400) -> float:
@@ -27,11 +28,6 @@ def sawtooth_kl_schedule(epoch: int, period: int = 100, constant_after: int = 40
     if epoch >= constant_after:
         return 1.0
     return ((epoch - 1) % period) / period
-
-
-def gaussian_kl(mean: torch.Tensor, logvar: torch.Tensor) -> torch.Tensor:
-    """``KL(N(mu, diag sigma^2) || N(0, I))`` per sample (summed over the last dimension)."""
-    return 0.5 * (logvar.exp() + mean.pow(2) - 1.0 - logvar).sum(-1)
 
 
 def bernoulli_nll(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
