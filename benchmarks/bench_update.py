@@ -10,8 +10,13 @@ interleaved rounds:
     parameters, a tensor replay buffer sampled by index;
 (b) TorchRL's stock TD3Loss + SoftUpdate (eager, default options);
 (c) our TD3 update and (d) our DynE-TD3 update, exactly as ``sota_scripts/dyne_td3.py`` builds
-    and runs them (replay sampling included);
-plus the compute floor (the forward and backward matrix products of one update alone).
+    and runs them with the default ``agent.update=auto`` (the lean update and its replay
+    sampler); (d') the same DynE-TD3 agent with ``agent.update=torchrl`` (TD3Loss + SoftUpdate
+    on TensorDicts), and with ``--compile`` (e) ``agent.compile=true``;
+plus the compute floor (the forward and backward matrix products of one update alone), and
+one optimizer step of each embedding stage as ``train_or_load_embedding`` runs it: the DynE
+encoder step (eq. 1-2) with and without iso on the encoder (eq. 8), the decoder step (eq. 3)
+with and without iso / iso-log / iso-harmonic on the decoder (eq. 10-13).
 All rows run with the scripts' process settings (``configure_torch``) and the same threads.
 The last line reads ``dyne_td3/eager ratio: X`` with X = (d) / (a).
 """
@@ -20,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import dataclasses
 import statistics
 import time
 from pathlib import Path
@@ -33,9 +39,16 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 
 from dyne_torchrl.builders import make_agent, make_optimizers, make_replay_buffer, make_rl_env
+from dyne_torchrl.data.windows import make_window_dataset
+from dyne_torchrl.embedding_training import (
+    EmbeddingConfig,
+    decoder_stage,
+    encoder_stage,
+    fit_step,
+)
 from dyne_torchrl.modules.action_embedding import ActionDecoder
 from dyne_torchrl.modules.agents import make_actor, make_critic
-from dyne_torchrl.training import configure_torch, make_update
+from dyne_torchrl.training import configure_torch, make_update_step
 
 BATCH, OBS, ACT, K, BUFFER = 100, 11, 2, 4, 50_000
 CONF = str(Path(__file__).resolve().parents[1] / "conf")
@@ -147,24 +160,53 @@ def stock_torchrl():
 
 
 # -- (c), (d) ours, as the script builds them ----------------------------------------------------
-def ours(agent_name: str):
+def compose_config(*overrides: str):
     with initialize_config_dir(config_dir=CONF, version_base=None):
-        cfg = compose(config_name="config", overrides=[f"agent={agent_name}", "cache_dir=."])
+        return compose(config_name="config", overrides=["cache_dir=.", *overrides])
+
+
+def ours(agent_name: str, *overrides: str):
+    cfg = compose_config(f"agent={agent_name}", *overrides)
     decoder = None
     if agent_name == "dyne_td3":
         decoder = ActionDecoder(ACT, K)
         decoder.set_latent_stats(torch.zeros(ACT), torch.ones(ACT), 3.0)
     env = make_rl_env(cfg, decoder)
     agent = make_agent(cfg, env, decoder)
-    critic_opt, actor_opt = make_optimizers(cfg, agent.loss)
-    update = make_update(agent.loss, critic_opt, actor_opt, agent.target_updater, 2)
     buffer = make_replay_buffer(cfg, torch.device("cpu"))
     buffer.extend(random_steps(BUFFER).select(*agent.stored_keys))
+    update, sample = make_update_step(cfg, agent, buffer, *make_optimizers(cfg, agent.loss))
     state = {"it": 0}
 
     def step():
-        update(buffer.sample(), state["it"])
+        update(sample(), state["it"])
         state["it"] += 1
+
+    return step
+
+
+# -- embedding stages, as train_or_load_embedding runs them ----------------------------------------
+def embedding_steps() -> dict:
+    """One optimizer step of each stage, on a small real window dataset (default sizes)."""
+    data = make_window_dataset("reacher_vertical", k=K, size=2_000, num_envs=20)
+    rows = {}
+    for iso in ("none", "iso", "log", "harmonic"):
+        target = "both" if iso != "none" else "decoder"
+        config = EmbeddingConfig.from_hydra(compose_config(f"iso={iso}", f"iso.target={target}"))
+        config = dataclasses.replace(config, stats_batches=10)
+        encoder, _, stage = encoder_stage(config, data, torch.device("cpu"))
+        if iso in ("none", "iso"):
+            label = "embedding step (eq. 1-2)" + (" + iso-enc" if iso == "iso" else "")
+            rows[label] = stage_step(stage)
+        decoder_name = {"none": "", "iso": " + iso", "log": " + iso-log", "harmonic": " + iso-harm"}
+        _, stage = decoder_stage(config, encoder, data, torch.device("cpu"))
+        rows["decoder step (eq. 3)" + decoder_name[iso]] = stage_step(stage)
+    return rows
+
+
+def stage_step(stage):
+    def step():
+        fit_step(stage.losses, stage.optimizer, stage.sample())
 
     return step
 
@@ -206,6 +248,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--updates", type=int, default=300)
     parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--compile", action="store_true", help="add agent.compile=true")
     args = parser.parse_args()
     configure_torch()
     baseline = EagerTD3()
@@ -214,15 +257,19 @@ def main() -> None:
         "(b) TorchRL TD3Loss + SoftUpdate": stock_torchrl(),
         "(c) ours: td3": ours("td3"),
         "(d) ours: dyne_td3": ours("dyne_td3"),
+        "(d') dyne_td3, update=torchrl": ours("dyne_td3", "agent.update=torchrl"),
         "compute floor (matmuls only)": floor(),
     }
+    if args.compile:
+        rows["(e) dyne_td3, compile=true"] = ours("dyne_td3", "agent.compile=true")
+    rows.update(embedding_steps())
     best = {name: float("inf") for name in rows}
     for _ in range(args.rounds):  # interleaved, best median: outside load hits all rows alike
         for name, fn in rows.items():
             best[name] = min(best[name], median_ms(fn, args.updates))
     base = best["(a) eager TD3 baseline"]
     print(f"threads: {torch.get_num_threads()}, batch {BATCH}, 400-300, twin critics")
-    print(f"{'update':<36}{'ms':>8}{'vs (a)':>9}")
+    print(f"{'step':<36}{'ms':>8}{'vs (a)':>9}")
     for name, value in best.items():
         print(f"{name:<36}{value:>8.2f}{value / base:>8.2f}x")
     print(f"dyne_td3/eager ratio: {best['(d) ours: dyne_td3'] / base:.2f}")

@@ -1,13 +1,14 @@
-# Train (or reuse from the cache) a DynE action embedding and its decoder:
+# Train (or reuse from the cache) a DynE action embedding and its decoder, from states or pixels:
 #   python sota_scripts/train_embedding.py env=reacher_turn iso=iso
+#   python sota_scripts/train_embedding.py obs=pixels embedding=pixels
 defaults:
   - env: reacher_vertical
-  - obs: state        # unused by the embedding (it sees qpos ++ qvel); kept for a uniform CLI
+  - obs: state        # obs=pixels with embedding=pixels: SA-DynE (the state embedding ignores obs)
   - iso: none
   - embedding: default
   - _self_
 
 seed: 0
-device: cpu
+device: cpu         # cuda for the pixel embedding (SPEC §6: 1-2 hours on a GPU)
 # Datasets and trained embeddings are cached here, keyed by the settings that determine them.
 cache_dir: ${oc.env:DYNE_CACHE,${hydra:runtime.cwd}/.dyne_cache}

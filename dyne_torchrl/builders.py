@@ -1,8 +1,11 @@
 """``make_*`` builders the scripts call (TorchRL sota style): one per part, each returning a real
 TorchRL object built from the Hydra config.
 
-The agent is ``cfg.agent.name``: ``td3`` (raw actions, Fujimoto et al.) or ``dyne_td3``
-(latent actions of a DynE decoder, eq. 4-5). Both share networks, noise, optimizers and schedule.
+The agent is ``cfg.agent.name``: ``td3`` (raw actions, Fujimoto et al.), ``dyne_td3`` (latent
+actions of a DynE decoder, eq. 4-5) or ``pixel_td3`` (TD3 with conv encoders on raw pixels). All
+share networks, noise, optimizers and schedule. From pixels (``obs=pixels``, SPEC §6), ``td3``
+and ``dyne_td3`` observe through the frozen state encoder of the pixel embedding
+(``embedding=pixels``): S-DynE-TD3 and SA-DynE-TD3.
 """
 
 from __future__ import annotations
@@ -17,12 +20,14 @@ from torchrl.envs import TransformedEnv
 from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 
-from dyne_torchrl.envs import make_env
-from dyne_torchrl.modules.agents import make_actor, make_critic
+from dyne_torchrl.envs import OBSERVATION_KINDS, StateEncoderTransform, make_env
+from dyne_torchrl.modules.agents import PixelEncoder, make_actor, make_critic
 from dyne_torchrl.modules.plan import PlanExecutor, plan_primer
+from dyne_torchrl.modules.state_action import StateEncoder
 from dyne_torchrl.objectives.dyne_td3 import STEPS_TO_NEXT_OBS, DynETD3Loss, PlanReturns
 
-AGENTS = ("td3", "dyne_td3")
+AGENTS = ("td3", "dyne_td3", "pixel_td3")
+EMBEDDINGS = ("default", "pixels")  # DynE from states; SA-DynE from pixels (SPEC §6)
 LATENT_KEY = "latent_action"
 PLAN_STEP_KEY = "plan_step"
 
@@ -34,35 +39,90 @@ def resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
+def check_observation(cfg: DictConfig, agent: str | None = None) -> str:
+    """Checks that ``obs`` and ``embedding`` fit (and ``agent``, if given); returns ``obs``.
+
+    From pixels, every embedding user needs the pixel embedding; only ``pixel_td3`` (which has
+    no embedding) may run with another.
+    """
+    obs, embedding = cfg.obs.name, cfg.embedding.name
+    if obs not in OBSERVATION_KINDS:
+        raise ValueError(f"Unknown obs {obs!r}. Valid values: {', '.join(OBSERVATION_KINDS)}.")
+    if embedding not in EMBEDDINGS:
+        raise ValueError(f"Unknown embedding {embedding!r}. Valid values: {', '.join(EMBEDDINGS)}.")
+    if obs == "state" and embedding == "pixels":
+        raise ValueError(
+            "embedding=pixels is the SA-DynE embedding learnt from pixels: add obs=pixels, or "
+            "drop embedding=pixels (embedding=default) to stay with obs=state."
+        )
+    if obs == "pixels" and embedding != "pixels" and agent != "pixel_td3":
+        user = f"agent={agent}" if agent is not None else "the embedding"
+        raise ValueError(
+            f"obs=pixels with {user} needs the SA-DynE embedding from pixels: add "
+            "embedding=pixels (or agent=pixel_td3 for TD3 on raw pixels)."
+        )
+    return obs
+
+
 def check_agent(cfg: DictConfig) -> str:
+    """Checks that ``agent``, ``obs`` and ``embedding`` fit; returns the agent's name."""
     name = cfg.agent.name
     if name not in AGENTS:
         raise ValueError(f"Unknown agent {name!r}. Valid agents: {', '.join(AGENTS)}.")
+    obs = check_observation(cfg, name)
+    if name == "pixel_td3" and obs != "pixels":
+        raise ValueError("agent=pixel_td3 is TD3 on raw pixels: add obs=pixels.")
     return name
 
 
 def make_rl_env(
-    cfg: DictConfig, decoder=None, num_envs: int | None = None, seed: int = 0, device=None
+    cfg: DictConfig,
+    decoder=None,
+    num_envs: int | None = None,
+    seed: int = 0,
+    device=None,
+    state_encoder: StateEncoder | None = None,
 ):
     """The env of ``cfg.env`` and ``cfg.obs``, with the plan state when acting via a decoder.
 
     ``device`` is where its tensors live: the policy's device for envs that ``rollout`` drives
     directly (evaluation, videos); collectors move data themselves.
+
+    ``obs=pixels`` stacks ``cfg.obs.frame_stack`` frames of ``cfg.obs.image_size``; with
+    ``state_encoder`` (S-/SA-DynE-TD3) the observation is its frozen mean, 100-d, and the pixels
+    are dropped; without one (``agent=pixel_td3`` only) the observation stays ``"pixels"``.
     """
-    if cfg.obs.name != "state":
+    obs = cfg.obs.name
+    if obs == "pixels" and state_encoder is None and cfg.agent.name != "pixel_td3":
         raise ValueError(
-            f"obs={cfg.obs.name} is not wired into the RL scripts yet (issue 8): the pixel "
-            "embedding is in dyne_torchrl.pixel_embedding. Use obs=state."
+            f"agent={cfg.agent.name} from pixels observes through the pixel embedding's state "
+            "encoder: pass state_encoder."
         )
+    if state_encoder is not None and (
+        obs != "pixels"
+        or (state_encoder.frame_stack, state_encoder.image_size)
+        != (cfg.obs.frame_stack, cfg.obs.image_size)
+    ):
+        raise ValueError(
+            "state_encoder needs obs=pixels with its frame_stack and image_size, "
+            f"{state_encoder.frame_stack} and {state_encoder.image_size}."
+        )
+    frames = {}
+    if obs == "pixels":
+        frames = {"frame_stack": cfg.obs.frame_stack, "image_size": cfg.obs.image_size}
     env = make_env(
         cfg.env.name,
-        obs=cfg.obs.name,
+        obs=obs,
         num_envs=num_envs,
         seed=seed,
         device=device,
         max_episode_steps=cfg.env.max_episode_steps,
+        **frames,
     )
+    if state_encoder is not None:
+        env.append_transform(StateEncoderTransform(state_encoder))
     if decoder is not None:
+        # Last: the plan state is carried by the env, after every observation transform.
         env.append_transform(plan_primer(decoder.k, decoder.embed_dim, decoder.action_dim))
     return env
 
@@ -79,17 +139,41 @@ class Agent:
     stored_keys: tuple  # the entries the replay buffer keeps
 
 
+def _pixel_encoder(cfg: DictConfig, env: TransformedEnv) -> PixelEncoder | None:
+    """A new conv encoder of ``env``'s pixels for ``pixel_td3``; None for the other agents."""
+    if cfg.agent.name != "pixel_td3":
+        return None
+    channels, _, size = env.observation_spec["pixels"].shape[-3:]
+    return PixelEncoder(channels // 3, size, cfg.agent.features, cfg.agent.encoder_hidden)
+
+
 def make_agent(cfg: DictConfig, env: TransformedEnv, decoder=None) -> Agent:
-    """TD3 on raw actions, or DynE-TD3 on ``decoder``'s latent actions (SPEC §5)."""
+    """TD3 on raw actions, or DynE-TD3 on ``decoder``'s latent actions (SPEC §5).
+
+    ``pixel_td3`` is TD3 whose actor and twin critics each see the uint8 pixels through a conv
+    encoder of their own (:class:`~dyne_torchrl.modules.agents.PixelEncoder`), trained end to
+    end by their own loss. Separate encoders, rather than SAC-AE/DrQ's critic encoder shared
+    (detached) with the actor, because TorchRL's ``TD3Loss`` shares parameters the other way
+    round (parameters of the actor that the critic also uses enter the critic detached, so the
+    critic loss would never train a shared encoder): separate ones keep ``TD3Loss``, the
+    optimizers, the target update and the update step as they are, for about three times the
+    convolutions of a shared encoder. ``TD3Loss`` draws the two critics' encoders independently.
+    """
     agent_cfg = cfg.agent
-    obs_dim = env.observation_spec["observation"].shape[-1]
+    name = check_agent(cfg)
+    obs_key = "pixels" if name == "pixel_td3" else "observation"
+    obs_dim = agent_cfg.features if name == "pixel_td3" else env.observation_spec[obs_key].shape[-1]
     hidden = tuple(agent_cfg.hidden)
-    next_keys = [("next", k) for k in ("observation", "reward", "done", "terminated")]
-    if check_agent(cfg) == "td3":
+    next_keys = [("next", k) for k in (obs_key, "reward", "done", "terminated")]
+    if name in ("td3", "pixel_td3"):
         action_spec = env.action_spec_unbatched
         action_dim = action_spec.shape[-1]
-        actor = make_actor(obs_dim, action_dim, 1.0, hidden=hidden)
-        critic = make_critic(obs_dim, action_dim, hidden=hidden)
+        actor = make_actor(
+            obs_dim, action_dim, 1.0, obs_key, hidden=hidden, encoder=_pixel_encoder(cfg, env)
+        )
+        critic = make_critic(
+            obs_dim, action_dim, obs_key, hidden=hidden, encoder=_pixel_encoder(cfg, env)
+        )
         loss = TD3Loss(
             actor,
             critic,
@@ -107,7 +191,7 @@ def make_agent(cfg: DictConfig, env: TransformedEnv, decoder=None) -> Agent:
         )
         policy = actor
         exploration = TensorDictSequential(actor, noise)
-        plan_returns, stored = None, ("observation", "action", *next_keys)
+        plan_returns, stored = None, (obs_key, "action", *next_keys)
     else:
         if decoder is None:
             raise ValueError("agent=dyne_td3 needs a trained action decoder.")
@@ -150,17 +234,23 @@ def make_optimizers(cfg: DictConfig, loss: TD3Loss):
     """Adam for the critic and the actor (the reference's lr 1e-3 each).
 
     The fused kernel does the same maths as the default one in one pass over all parameters.
+    With ``agent.cudagraphs`` the optimizers keep their step counts on the GPU
+    (``capturable``), so that a recorded CUDA graph can replay their steps.
     """
 
     def trainable(params):
         return [p for p in params.values(True, True) if p.requires_grad]
 
-    critic = torch.optim.Adam(
-        trainable(loss.qvalue_network_params), lr=cfg.agent.lr_critic, fused=True
-    )
-    actor = torch.optim.Adam(
-        trainable(loss.actor_network_params), lr=cfg.agent.lr_actor, fused=True
-    )
+    critic_params = trainable(loss.qvalue_network_params)
+    capturable = bool(cfg.agent.get("cudagraphs", False))
+    if capturable and critic_params[0].device.type != "cuda":
+        raise ValueError(
+            f"agent.cudagraphs=true needs the networks on a CUDA device, they are on "
+            f"{critic_params[0].device}. Set agent.cudagraphs=false, or run on a GPU."
+        )
+    options = {"fused": True, "capturable": capturable}
+    critic = torch.optim.Adam(critic_params, lr=cfg.agent.lr_critic, **options)
+    actor = torch.optim.Adam(trainable(loss.actor_network_params), lr=cfg.agent.lr_actor, **options)
     return critic, actor
 
 

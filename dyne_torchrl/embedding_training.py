@@ -112,6 +112,7 @@ class EmbeddingConfig:
     def from_hydra(cls, cfg: DictConfig) -> EmbeddingConfig:
         """Reads the ``env``, ``embedding`` and ``iso`` groups and ``seed`` of a Hydra config."""
         embedding = OmegaConf.to_container(cfg.embedding, resolve=True)
+        embedding.pop("name", None)  # the group's option, not a setting
         iso = OmegaConf.to_container(cfg.iso, resolve=True) if "iso" in cfg else None
         return cls(
             task=cfg.env.name,
@@ -237,6 +238,19 @@ def total_loss(losses: TensorDict) -> torch.Tensor:
     return sum(value for key, value in losses.items() if key.startswith("loss_"))
 
 
+def fit_step(
+    loss_modules: Iterable[LossModule], optimizer: torch.optim.Optimizer, batch: TensorDict
+) -> TensorDict:
+    """One optimizer step on the summed ``loss_*`` terms; returns every entry the losses wrote."""
+    losses = TensorDict()
+    for loss_module in loss_modules:
+        losses.update(loss_module(batch))
+    optimizer.zero_grad(set_to_none=True)
+    total_loss(losses).backward()
+    optimizer.step()
+    return losses
+
+
 def fit(
     loss_modules: Iterable[LossModule],
     optimizer: torch.optim.Optimizer,
@@ -258,13 +272,7 @@ def fit(
         for epoch in progress:
             sums = None
             for _ in range(steps_per_epoch):
-                batch = sample()
-                losses = TensorDict()
-                for loss_module in loss_modules:
-                    losses.update(loss_module(batch))
-                optimizer.zero_grad(set_to_none=True)
-                total_loss(losses).backward()
-                optimizer.step()
+                losses = fit_step(loss_modules, optimizer, sample())
                 # Detached sums, read once an epoch: no graph kept, no device sync per step.
                 sums = losses.detach() if sums is None else sums + losses.detach()
             means = {key: value.item() / steps_per_epoch for key, value in sums.items()}
@@ -311,11 +319,19 @@ def isometric_losses(
     ]
 
 
-def train_encoder(
+@dataclass
+class Stage:
+    """One training stage: its losses, optimizer and batch sampler (what :func:`fit` runs)."""
+
+    losses: list[LossModule]
+    optimizer: torch.optim.Optimizer
+    sample: Callable[[], TensorDict]
+
+
+def encoder_stage(
     config: EmbeddingConfig, data: WindowDataset, device: torch.device
-) -> tuple[ActionEncoder, DynamicsPredictor, dict[str, float]]:
-    """Trains e_a and f with eq. 1-2 (and eq. 8 when iso targets the encoder)."""
-    torch.manual_seed(config.seed)
+) -> tuple[ActionEncoder, DynamicsPredictor, Stage]:
+    """e_a and f, untrained, with eq. 1-2 (and eq. 8 when iso targets the encoder)."""
     encoder = ActionEncoder(
         data.action_dim, config.k, hidden=config.hidden, layers=config.layers
     ).to(device)
@@ -330,10 +346,19 @@ def train_encoder(
         [*encoder.parameters(), *predictor.parameters()], lr=config.lr, amsgrad=True
     )
     sampler = window_sampler(data.windows, config.batch_size, config.seed, device)
+    return encoder, predictor, Stage(losses, optimizer, sampler.sample)
+
+
+def train_encoder(
+    config: EmbeddingConfig, data: WindowDataset, device: torch.device
+) -> tuple[ActionEncoder, DynamicsPredictor, dict[str, float]]:
+    """Trains e_a and f with eq. 1-2 (and eq. 8 when iso targets the encoder)."""
+    torch.manual_seed(config.seed)
+    encoder, predictor, stage = encoder_stage(config, data, device)
     metrics = fit(
-        losses,
-        optimizer,
-        sampler.sample,
+        stage.losses,
+        stage.optimizer,
+        stage.sample,
         config.encoder_epochs,
         config.windows_per_epoch // config.batch_size,
         "encoder",
@@ -356,11 +381,11 @@ def latent_statistics(
     return mean, std, ((latents - mean) / std).abs().max()
 
 
-def train_decoder(
+def decoder_stage(
     config: EmbeddingConfig, encoder: ActionEncoder, data: WindowDataset, device: torch.device
-) -> tuple[ActionDecoder, dict[str, float]]:
-    """Trains d_a with eq. 3 (and eq. 10 when iso targets the decoder); e_a is frozen."""
-    torch.manual_seed(config.seed)
+) -> tuple[ActionDecoder, Stage]:
+    """d_a, untrained but with its latent statistics, with eq. 3 (and eq. 10 when iso targets
+    the decoder) against the frozen e_a."""
     encoder_mean = encoder.mean_map()
     sampler = window_sampler(data.windows, config.batch_size, config.seed, device)
     decoder = ActionDecoder(
@@ -390,10 +415,19 @@ def train_decoder(
         return TensorDict({latent_key: latent}, batch_size=latent.shape[:1])
 
     optimizer = torch.optim.Adam(decoder.parameters(), lr=config.lr)
+    return decoder, Stage(losses, optimizer, sample_latents)
+
+
+def train_decoder(
+    config: EmbeddingConfig, encoder: ActionEncoder, data: WindowDataset, device: torch.device
+) -> tuple[ActionDecoder, dict[str, float]]:
+    """Trains d_a with eq. 3 (and eq. 10 when iso targets the decoder); e_a is frozen."""
+    torch.manual_seed(config.seed)
+    decoder, stage = decoder_stage(config, encoder, data, device)
     metrics = fit(
-        losses,
-        optimizer,
-        sample_latents,
+        stage.losses,
+        stage.optimizer,
+        stage.sample,
         config.decoder_epochs,
         config.decoder_steps_per_epoch,
         "decoder",

@@ -41,10 +41,10 @@ from dyne_torchrl.data.windows import WindowDataset
 from dyne_torchrl.embedding_training import (
     ACTION_BOUND,
     EmbeddingConfig,
+    fit_step,
     forked_rng,
     isometric_losses,
     load_decoder_artifact,
-    total_loss,
     train_decoder,
     window_sampler,
 )
@@ -115,6 +115,7 @@ class PixelEmbeddingConfig:
     def from_hydra(cls, cfg: DictConfig) -> PixelEmbeddingConfig:
         """Reads the ``env``, ``obs``, ``embedding`` (``pixels``), ``iso`` groups and ``seed``."""
         embedding = OmegaConf.to_container(cfg.embedding, resolve=True)
+        embedding.pop("name", None)  # the group's option, not a setting
         iso = OmegaConf.to_container(cfg.iso, resolve=True) if "iso" in cfg else None
         return cls(
             task=cfg.env.name,
@@ -293,12 +294,7 @@ def train_state_action_dyne(
             sums = None
             for _ in range(steps):
                 batch = data[sampler.sample()["window"]].to(device, non_blocking=True)
-                entries = TensorDict()
-                for loss_module in losses:
-                    entries.update(loss_module(batch))
-                optimizer.zero_grad(set_to_none=True)
-                total_loss(entries).backward()
-                optimizer.step()
+                entries = fit_step(losses, optimizer, batch)
                 sums = entries.detach() if sums is None else sums + entries.detach()
             means = {key: value.item() / steps for key, value in sums.items()}
             seconds = time.perf_counter() - start

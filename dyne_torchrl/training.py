@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import os
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -17,6 +18,7 @@ from torchrl.objectives import SoftUpdate, TD3Loss
 log = logging.getLogger(__name__)
 
 LOGGERS = ("csv", "wandb", "tensorboard")
+UPDATES = ("auto", "lean", "torchrl")
 
 
 def configure_torch() -> None:
@@ -27,6 +29,20 @@ def configure_torch() -> None:
     decoder epoch from 4 s to 90 s. Flushing them to zero changes results by less than 1e-38.
     """
     torch.set_flush_denormal(True)
+
+
+class PhaseTimer:
+    """Wall-clock seconds of a loop, split by phase: ``lap(name)`` charges the time since the
+    previous lap to ``name``."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+        self._last = time.perf_counter()
+
+    def lap(self, phase: str) -> None:
+        now = time.perf_counter()
+        self.seconds[phase] = self.seconds.get(phase, 0.0) + now - self._last
+        self._last = now
 
 
 class NonFiniteLossError(FloatingPointError):
@@ -59,6 +75,56 @@ def make_update(
         return out
 
     return update
+
+
+def make_update_step(cfg: DictConfig, agent, replay_buffer, critic_optimizer, actor_optimizer):
+    """The update and the replay sampling the script runs, per ``cfg.agent.update``:
+
+    - ``lean``: :class:`~dyne_torchrl.lean_update.LeanTD3Update` on the loss's parameters and a
+      :class:`~dyne_torchrl.lean_update.ReplaySampler` (the same maths, about 1.8x faster here);
+      ``agent.compile`` and, on CUDA, ``agent.cudagraphs`` apply to it;
+    - ``torchrl``: ``TD3Loss.value_loss`` / ``actor_loss`` + ``SoftUpdate`` on
+      ``replay_buffer.sample()`` (:func:`make_update`), for networks the lean path does not know;
+    - ``auto``: ``lean`` when the agent's networks are the MLPs of ``modules.agents``.
+
+    Returns ``(update, sample)``: ``update(sample(), index)`` is one update.
+    """
+    from dyne_torchrl.lean_update import LeanTD3Update, ReplaySampler, sampler_roles
+
+    agent_cfg = cfg.agent
+    mode = agent_cfg.get("update", "auto")
+    if mode not in UPDATES:
+        raise ValueError(f"Unknown agent.update {mode!r}. Valid values: {', '.join(UPDATES)}.")
+    fast = {"compile": bool(agent_cfg.get("compile", False))}
+    fast["cudagraphs"] = bool(agent_cfg.get("cudagraphs", False))
+    if mode != "torchrl":
+        try:
+            update = LeanTD3Update(
+                agent.loss,
+                critic_optimizer,
+                actor_optimizer,
+                tau=agent_cfg.tau,
+                policy_delay=agent_cfg.policy_delay,
+                gamma=agent_cfg.gamma,
+                **fast,
+            )
+        except TypeError:
+            if mode == "lean":
+                raise
+            log.info("agent.update=auto: these networks take the TorchRL update (TD3Loss).")
+        else:
+            roles = sampler_roles(update, agent.stored_keys)
+            return update, ReplaySampler(replay_buffer, roles, agent_cfg.batch_size)
+    if any(fast.values()):
+        flags = " and ".join(f"agent.{name}" for name, on in fast.items() if on)
+        raise ValueError(
+            f"{flags} apply to the lean update only (agent.update=lean, or auto with the MLP "
+            "agents of dyne_torchrl.modules.agents); set them to false for this agent."
+        )
+    update = make_update(
+        agent.loss, critic_optimizer, actor_optimizer, agent.target_updater, agent_cfg.policy_delay
+    )
+    return update, replay_buffer.sample
 
 
 def check_finite(metrics: dict[str, float], step: int) -> None:

@@ -1,13 +1,19 @@
-"""DynE-TD3 and TD3 on the DynE reacher tasks (SPEC §5), end to end.
+"""DynE-TD3 and TD3 on the DynE reacher tasks (SPEC §5), from states or pixels (§6), end to end.
 
     python sota_scripts/dyne_td3.py                                  # DynE-TD3, ReacherVertical
     python sota_scripts/dyne_td3.py env=reacher_turn iso=harmonic    # iso-harmonic-TD3
     python sota_scripts/dyne_td3.py agent=td3                        # TD3 on raw actions
     python sota_scripts/dyne_td3.py -m seed=0,1,2 iso=none,iso,log   # a sweep
+    python sota_scripts/dyne_td3.py obs=pixels embedding=pixels      # SA-DynE-TD3
+    python sota_scripts/dyne_td3.py obs=pixels embedding=pixels agent=td3  # S-DynE-TD3
+    python sota_scripts/dyne_td3.py obs=pixels agent=pixel_td3       # TD3 on raw pixels
 
 DynE-TD3 first trains (or reuses from ``cache_dir``) the action embedding and decoder of its
 config, then trains the agent, evaluating every ``eval_every`` raw env steps with
 ``eval_episodes`` deterministic episodes; ``eval.csv`` in the run directory holds the curve.
+From pixels (SPEC §6), td3 and dyne_td3 first train or reuse the SA-DynE embedding (its per-epoch
+reconstruction PNGs go to the run directory's ``renders/``) and observe through its frozen state
+encoder.
 """
 
 from __future__ import annotations
@@ -34,13 +40,15 @@ from dyne_torchrl.builders import (
 )
 from dyne_torchrl.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint
 from dyne_torchrl.embedding_training import EmbeddingConfig, train_or_load_embedding
+from dyne_torchrl.pixel_embedding import PixelEmbeddingConfig, train_or_load_pixel_embedding
 from dyne_torchrl.training import (
+    PhaseTimer,
     check_finite,
     configure_torch,
     evaluate,
     log_metrics,
     make_logger,
-    make_update,
+    make_update_step,
     record_video,
 )
 
@@ -67,23 +75,38 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
     torch.manual_seed(cfg.seed)
     timings = {}
 
-    # Embedding and decoder (DynE-TD3 only), trained once per config and cached.
+    # The embedding, trained once per config and cached: from states, DynE's decoder (DynE-TD3
+    # only); from pixels, SA-DynE's frozen state encoder, which every env observes through
+    # (S-DynE-TD3, SA-DynE-TD3), and its decoder (SA-DynE-TD3). pixel_td3 needs none.
     start = time.perf_counter()
-    decoder = None
-    if agent_name == "dyne_td3":
+    decoder = state_encoder = None
+    if cfg.obs.name == "pixels" and agent_name != "pixel_td3":
+        embedding = train_or_load_pixel_embedding(
+            PixelEmbeddingConfig.from_hydra(cfg), cfg.cache_dir, device, run_dir / "renders"
+        )
+        log.info("SA-DynE embedding: %s, decoder: %s", embedding.model_dir, embedding.decoder_dir)
+        state_encoder = embedding.model.state_encoder
+        if agent_name == "dyne_td3":
+            decoder = frozen(embedding.decoder)
+    elif agent_name == "dyne_td3":
         embedding = train_or_load_embedding(EmbeddingConfig.from_hydra(cfg), cfg.cache_dir, device)
         decoder = frozen(embedding.decoder)
     timings["time/embedding_s"] = time.perf_counter() - start
 
-    train_env = make_rl_env(cfg, decoder, seed=cfg.seed)
-    eval_env = make_rl_env(cfg, decoder, num_envs=cfg.eval_episodes, seed=EVAL_SEED, device=device)
+    train_env = make_rl_env(cfg, decoder, seed=cfg.seed, state_encoder=state_encoder)
+    eval_env = make_rl_env(
+        cfg,
+        decoder,
+        num_envs=cfg.eval_episodes,
+        seed=EVAL_SEED,
+        device=device,
+        state_encoder=state_encoder,
+    )
     agent = make_agent(cfg, train_env, decoder)
     agent.loss.to(device)
     replay_buffer = make_replay_buffer(cfg, device)
     critic_optimizer, actor_optimizer = make_optimizers(cfg, agent.loss)
-    update = make_update(
-        agent.loss, critic_optimizer, actor_optimizer, agent.target_updater, cfg.agent.policy_delay
-    )
+    update, sample = make_update_step(cfg, agent, replay_buffer, critic_optimizer, actor_optimizer)
     logger = make_logger(cfg, run_dir, f"{cfg.env.name}-{agent_name}-seed{cfg.seed}")
 
     steps, updates, history = 0, 0, []
@@ -134,7 +157,9 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
         )
         progress = tqdm(total=cfg.total_steps, initial=steps, desc=agent_name, unit="step")
         start, start_steps = time.perf_counter(), steps
+        phases = PhaseTimer()
         for batch in collector:
+            phases.lap("collect")  # env steps and the exploration policy, in the collector
             steps += batch.numel()
             metrics = {}
             episode_return = ended_episode_return(batch)
@@ -143,29 +168,39 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
             stored = batch if agent.plan_returns is None else agent.plan_returns(batch)
             if stored is not None:
                 replay_buffer.extend(stored.reshape(-1).select(*agent.stored_keys))
+            phases.lap("store")
             out = {}
             for _ in range(int(batch.numel() * cfg.agent.utd_ratio)):
                 if len(replay_buffer) < cfg.agent.batch_size:
                     break
-                out = update(replay_buffer.sample(), updates)  # the storage is on `device`
+                out = update(sample(), updates)  # the storage is on `device`
                 updates += 1
-            metrics.update({f"train/{k}": float(v) for k, v in out.items()})
+            metrics.update({f"train/{k}": float(v) for k, v in out.items()})  # syncs a GPU
+            phases.lap("update")
             check_finite(metrics, steps)
             rate = (steps - start_steps) / (time.perf_counter() - start)
             metrics["time/steps_per_s"] = rate
             log_metrics(logger, metrics, steps)
             if steps // cfg.eval_every > (steps - batch.numel()) // cfg.eval_every:
+                phases.lap("log")
                 last_eval = evaluate_and_checkpoint()
+                phases.lap("eval_checkpoint")
             progress.update(batch.numel())
             progress.set_postfix(steps_per_s=f"{rate:.0f}", eval_return=f"{last_eval:.1f}")
+            phases.lap("log")
         progress.close()
         collector.shutdown()
         if history[-1][0] != steps:
             last_eval = evaluate_and_checkpoint()
+        phases.lap("eval_checkpoint")
         timings["time/training_s"] = time.perf_counter() - start
+        timings.update({f"time/{phase}_s": value for phase, value in phases.seconds.items()})
+    log.info("Wall clock by phase: %s", ", ".join(f"{k[5:]} {v:.1f}" for k, v in timings.items()))
     log_metrics(logger, timings, steps)
     if cfg.video:
-        video_env = make_rl_env(cfg, decoder, seed=EVAL_SEED, device=device)
+        video_env = make_rl_env(
+            cfg, decoder, seed=EVAL_SEED, device=device, state_encoder=state_encoder
+        )
         record_video(agent.policy, video_env, run_dir / "final.mp4", cfg.env.max_episode_steps)
     log.info("Final evaluation return %.2f at step %d (%s)", last_eval, steps, run_dir)
     return last_eval

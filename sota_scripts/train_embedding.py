@@ -1,7 +1,9 @@
-"""Train a DynE action embedding and decoder, or reuse the cached one (SPEC §2-3).
+"""Train a DynE action embedding and decoder, or reuse the cached one (SPEC §2-3); with
+``obs=pixels embedding=pixels``, the SA-DynE embedding from pixels and its decoder (SPEC §6).
 
 python sota_scripts/train_embedding.py                      # ReacherVertical, no iso
 python sota_scripts/train_embedding.py env=reacher_turn iso=iso seed=1
+python sota_scripts/train_embedding.py obs=pixels embedding=pixels
 """
 
 from __future__ import annotations
@@ -11,23 +13,40 @@ import logging
 import hydra
 from omegaconf import DictConfig
 
+from dyne_torchrl.builders import check_observation
 from dyne_torchrl.embedding_training import EmbeddingConfig, train_or_load_embedding
+from dyne_torchrl.pixel_embedding import PixelEmbeddingConfig, train_or_load_pixel_embedding
 from dyne_torchrl.training import configure_torch
 
 logger = logging.getLogger(__name__)
 
 
+def _log_metrics(stage: str, metrics: dict) -> None:
+    logger.info("%s: %s", stage, ", ".join(f"{key}={value:.6g}" for key, value in metrics.items()))
+
+
 @hydra.main(config_path="../conf", config_name="train_embedding", version_base=None)
 def main(cfg: DictConfig) -> None:
     configure_torch()
-    embedding = train_or_load_embedding(
-        EmbeddingConfig.from_hydra(cfg), cache_dir=cfg.cache_dir, device=cfg.device
-    )
-    for stage, metrics in embedding.metrics.items():
-        logger.info(
-            "%s: %s", stage, ", ".join(f"{key}={value:.6g}" for key, value in metrics.items())
+    if check_observation(cfg) == "pixels":
+        embedding = train_or_load_pixel_embedding(
+            PixelEmbeddingConfig.from_hydra(cfg), cache_dir=cfg.cache_dir, device=cfg.device
         )
-    logger.info("encoder: %s", embedding.encoder_dir)
+        model = embedding.metrics["model"]
+        _log_metrics("SA-DynE (last epoch)", {**model["history"][-1], "seconds": model["seconds"]})
+        _log_metrics("decoder", embedding.metrics["decoder"])
+        logger.info("SA-DynE: %s", embedding.model_dir)
+        renders = embedding.model_dir / "renders"
+        # An embedding first trained by dyne_td3.py left its PNGs in that run's renders/.
+        where = renders if renders.exists() else "the renders/ folder of the run that trained it"
+        logger.info("reconstruction PNGs: %s", where)
+    else:
+        embedding = train_or_load_embedding(
+            EmbeddingConfig.from_hydra(cfg), cache_dir=cfg.cache_dir, device=cfg.device
+        )
+        for stage, metrics in embedding.metrics.items():
+            _log_metrics(stage, metrics)
+        logger.info("encoder: %s", embedding.encoder_dir)
     logger.info(
         "decoder: %s (max_embedding=%.4f)", embedding.decoder_dir, embedding.decoder.max_embedding
     )

@@ -1,18 +1,20 @@
-"""The DynE-TD3 update as the script runs it (TorchRL TD3Loss, vmapped twin critics, fused Adam,
-foreach soft update) against a straightforward eager one written from eq. 4-5."""
+"""The DynE-TD3 and TD3 updates as the script runs them (the lean update: stacked twin critics,
+fused Adam, foreach soft update; and TorchRL's TD3Loss path) against a straightforward eager one
+written from eq. 4-5, on fixed batches and seeds."""
 
 import copy
 from pathlib import Path
 
+import pytest
 import torch
 import torch.nn.functional as F
 from hydra import compose, initialize_config_dir
 from tensordict import TensorDict
 
-from dyne_torchrl.builders import make_agent, make_optimizers, make_rl_env
+from dyne_torchrl.builders import make_agent, make_optimizers, make_replay_buffer, make_rl_env
 from dyne_torchrl.modules.action_embedding import ActionDecoder
 from dyne_torchrl.modules.agents import Critic
-from dyne_torchrl.training import make_update
+from dyne_torchrl.training import make_update_step
 
 B, OBS, LATENT, K, MAX_E = 64, 11, 2, 4, 3.0
 CONF_DIR = str(Path(__file__).resolve().parents[1] / "conf")
@@ -37,9 +39,12 @@ def _batch(seed):
     )
 
 
-def test_optimized_update_matches_a_straightforward_one():
+@pytest.mark.parametrize("implementation", ["lean", "torchrl"])
+def test_optimized_update_matches_a_straightforward_one(implementation):
     with initialize_config_dir(config_dir=CONF_DIR, version_base=None):
-        cfg = compose(config_name="config", overrides=["cache_dir=."])
+        cfg = compose(
+            config_name="config", overrides=["cache_dir=.", f"agent.update={implementation}"]
+        )
     decoder = ActionDecoder(2, K)
     decoder.set_latent_stats(torch.zeros(2), torch.ones(2), MAX_E)
     torch.manual_seed(0)
@@ -88,7 +93,10 @@ def test_optimized_update_matches_a_straightforward_one():
         return critic_loss
 
     critic_optimizer, actor_optimizer = make_optimizers(cfg, loss)
-    update = make_update(loss, critic_optimizer, actor_optimizer, agent.target_updater, 2)
+    update, _ = make_update_step(
+        cfg, agent, make_replay_buffer(cfg, torch.device("cpu")), critic_optimizer, actor_optimizer
+    )
+    assert type(update).__name__ == ("LeanTD3Update" if implementation == "lean" else "function")
     for index in range(4):
         batch = _batch(index)
         torch.manual_seed(100 + index)
@@ -104,3 +112,132 @@ def test_optimized_update_matches_a_straightforward_one():
         ours = loss.qvalue_network_params[twin].flatten_keys(".")
         for name, plain in critics[twin].state_dict().items():
             torch.testing.assert_close(ours["module." + name], plain, rtol=1e-4, atol=1e-5)
+
+
+def _td3_agent(overrides):
+    with initialize_config_dir(config_dir=CONF_DIR, version_base=None):
+        cfg = compose(config_name="config", overrides=["cache_dir=.", "agent=td3", *overrides])
+    torch.manual_seed(0)
+    agent = make_agent(cfg, make_rl_env(cfg))
+    return cfg, agent
+
+
+def test_lean_td3_update_matches_torchrls_td3loss():
+    """Raw-action TD3: the lean update and TD3Loss + SoftUpdate give the same losses and
+    parameters, update after update (critic, actor and target networks)."""
+    runs = {}
+    for implementation in ("lean", "torchrl"):
+        cfg, agent = _td3_agent([f"agent.update={implementation}"])
+        optimizers = make_optimizers(cfg, agent.loss)
+        update, _ = make_update_step(
+            cfg, agent, make_replay_buffer(cfg, torch.device("cpu")), *optimizers
+        )
+        losses = []
+        for index in range(6):
+            batch = _batch(index).rename_key_("latent_action", "action")
+            batch["action"] = batch["action"].clamp(-1, 1)
+            torch.manual_seed(200 + index)
+            losses.append(update(batch, index))
+        runs[implementation] = losses, agent.loss.state_dict()
+    (lean_losses, lean_state), (ref_losses, ref_state) = runs["lean"], runs["torchrl"]
+    for lean, ref in zip(lean_losses, ref_losses, strict=True):
+        assert lean.keys() == ref.keys()
+        for key in lean:
+            torch.testing.assert_close(lean[key], ref[key], rtol=1e-4, atol=1e-5)
+    assert lean_state.keys() == ref_state.keys()
+    for key in lean_state:
+        torch.testing.assert_close(lean_state[key], ref_state[key], rtol=1e-4, atol=1e-5)
+    initial = _td3_agent([])[1].loss.state_dict()
+    moved = [key for key in lean_state if not torch.equal(lean_state[key], initial[key])]
+    assert any("target_actor" in key for key in moved) and any("target_q" in key for key in moved)
+
+
+def test_replay_sampler_draws_what_the_buffer_would():
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+    from dyne_torchrl.lean_update import ReplaySampler
+
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(500), batch_size=32)
+    buffer.extend(_batch(0))  # 64 of 500 slots filled
+    roles = {"obs": "observation", "reward": ("next", "reward")}
+    sampler = ReplaySampler(buffer, roles, 32)
+    torch.manual_seed(3)
+    reference = buffer.sample()
+    torch.manual_seed(3)
+    sample = sampler()
+    assert sample.keys() == roles.keys()
+    torch.testing.assert_close(sample["obs"], reference["observation"], rtol=0, atol=0)
+    torch.testing.assert_close(sample["reward"], reference["next", "reward"], rtol=0, atol=0)
+    buffer.extend(_batch(1))  # later writes are seen: rows 64..127 now exist
+    torch.manual_seed(4)
+    rows = torch.randint(0, 128, (32,))
+    torch.manual_seed(4)
+    torch.testing.assert_close(sampler()["obs"], buffer.storage[rows]["observation"])
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        (["agent.update=fast"], "Unknown agent.update 'fast'"),
+        (["agent.update=torchrl", "agent.compile=true"], "agent.compile apply to the lean"),
+        (["agent.cudagraphs=true"], "agent.cudagraphs=true needs the networks on a CUDA"),
+    ],
+)
+def test_update_options_fail_clearly(overrides, message):
+    cfg, agent = _td3_agent(overrides)
+    with pytest.raises(ValueError, match=message):
+        make_update_step(
+            cfg,
+            agent,
+            make_replay_buffer(cfg, torch.device("cpu")),
+            *make_optimizers(cfg, agent.loss),
+        )
+
+
+def test_compiled_lean_update_matches_the_eager_one(monkeypatch):
+    """agent.compile=true: the same losses and parameters as eager (inductor told to draw the
+    target-policy noise from torch's generator, as eager does)."""
+    import torch._inductor.config
+
+    from dyne_torchrl.lean_update import LeanTD3Update
+    from dyne_torchrl.modules.agents import make_actor, make_critic
+    from dyne_torchrl.objectives.dyne_td3 import DynETD3Loss
+
+    monkeypatch.setattr(torch._inductor.config, "fallback_random", True)
+    runs = []
+    for compiled in (False, True):
+        torch.manual_seed(0)
+        actor = make_actor(OBS, LATENT, MAX_E, action_key="latent_action", hidden=(16, 16))
+        critic = make_critic(
+            OBS, LATENT, action_key="latent_action", plan_step_key="plan_step", hidden=(16, 16)
+        )
+        loss = DynETD3Loss(actor, critic, max_latent=MAX_E, k=K)
+        optimizers = [
+            torch.optim.Adam([p for p in params.values(True, True) if p.requires_grad])
+            for params in (loss.qvalue_network_params, loss.actor_network_params)
+        ]
+        update = LeanTD3Update(loss, *optimizers, tau=0.1, compile=compiled)
+        losses = []
+        for index in range(4):
+            torch.manual_seed(index)
+            losses.append(update(_batch(index), index)["critic_loss"])
+        runs.append((torch.stack(losses), loss.state_dict()))
+    torch.testing.assert_close(runs[1][0], runs[0][0], rtol=1e-5, atol=1e-6)
+    for key, value in runs[0][1].items():
+        torch.testing.assert_close(runs[1][1][key], value, rtol=1e-5, atol=1e-6)
+
+
+def test_auto_update_leaves_encoder_networks_to_torchrl(tmp_path):
+    """pixel_td3's actor and critics hold conv encoders the lean update does not compute:
+    ``auto`` must take TorchRL's path for them and ``lean`` must refuse them."""
+    overrides = ["agent=pixel_td3", "obs=pixels", "obs.image_size=32", "agent.buffer_size=100"]
+    with initialize_config_dir(config_dir=CONF_DIR, version_base=None):
+        cfg = compose(config_name="config", overrides=[f"cache_dir={tmp_path}", *overrides])
+    cfg.agent.update = "auto"
+    agent = make_agent(cfg, make_rl_env(cfg))
+    buffer = make_replay_buffer(cfg, torch.device("cpu"))
+    update, sample = make_update_step(cfg, agent, buffer, *make_optimizers(cfg, agent.loss))
+    assert type(update).__name__ == "function" and sample == buffer.sample
+    cfg.agent.update = "lean"
+    with pytest.raises(TypeError, match=r"Use agent\.update=torchrl"):
+        make_update_step(cfg, agent, buffer, *make_optimizers(cfg, agent.loss))

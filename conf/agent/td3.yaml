@@ -14,3 +14,8 @@ loss_function: l2
 buffer_size: 1000000
 frames_per_batch: 100
 utd_ratio: 1.0
+# The update step (SPEC §8): lean = the same maths written on plain tensors (about 1.8x faster
+# here); torchrl = TD3Loss + SoftUpdate on TensorDicts; auto = lean when the networks allow.
+update: auto
+compile: false           # torch.compile the lean update's losses (no gain on this 2-core CPU)
+cudagraphs: false        # CUDA only: record the lean update as CUDA graphs and replay them

@@ -1,4 +1,5 @@
 # DynE action embedding and decoder (SPEC §2-3), with the reference's settings.
+name: default
 k: 4                        # actions per window (traj_len)
 dataset_size: 100000        # random-behaviour windows
 data_envs: 100              # batched envs generating them

@@ -1,6 +1,8 @@
-"""TorchRL glue for the reacher tasks: a natively batched env and the ``make_env`` factory."""
+"""TorchRL glue for the reacher tasks: a natively batched env, the ``make_env`` factory and the
+transform that observes through a frozen SA-DynE state encoder."""
 
 from dyne_torchrl.envs.factory import OBSERVATION_KINDS, make_env
 from dyne_torchrl.envs.reacher import ReacherEnv
+from dyne_torchrl.envs.state_encoder import StateEncoderTransform
 
-__all__ = ["OBSERVATION_KINDS", "ReacherEnv", "make_env"]
+__all__ = ["OBSERVATION_KINDS", "ReacherEnv", "StateEncoderTransform", "make_env"]

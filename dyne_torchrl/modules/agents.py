@@ -4,6 +4,8 @@ Both follow the DynE reference (itself Fujimoto's TD3): 400-300 ReLU MLPs, the a
 ``max_action * tanh``. The critic repeats its action input so that a 2-d action is not drowned by
 an 11-d state (SPEC §5): ``max(1, int(0.5 * state_dim // action_dim))`` copies, where for DynE-TD3
 the "action" is the latent ``w`` together with the plan step ``i``.
+
+The raw-pixel TD3 baseline puts a :class:`PixelEncoder` in front of the same networks.
 """
 
 from __future__ import annotations
@@ -11,6 +13,8 @@ from __future__ import annotations
 import torch
 from tensordict.nn import TensorDictModule
 from torch import nn
+
+from dyne_torchrl.modules.state_action import ConvTrunk
 
 
 def _mlp(in_dim: int, out_dim: int, hidden: tuple[int, ...]) -> nn.Sequential:
@@ -52,6 +56,50 @@ class Critic(nn.Module):
         return self.net(torch.cat([observation, repeated], dim=-1))
 
 
+class PixelEncoder(nn.Module):
+    """A uint8 frame stack ``(*B, 3 * frame_stack, H, W)`` to features in [-1, 1] (pixel TD3).
+
+    The convolution stack is SA-DynE's e_s (:class:`~dyne_torchrl.modules.state_action.ConvTrunk`)
+    without its BatchNorm layers, then a linear layer to ``features``, LayerNorm and tanh, as
+    SAC-AE (Yarats et al., 2021) bounds its features to keep the critic's targets stable.
+    BatchNorm is left out because TD3Loss evaluates the twin critics under ``torch.vmap``, where
+    running statistics cannot be updated in place, and because in RL the statistics would drift
+    with the policy and differ between acting and learning.
+
+    ``features`` defaults to 100, the size of S-DynE's state embedding, so that the actor and
+    critic behind it are those of S-DynE-TD3.
+    """
+
+    def __init__(
+        self, frame_stack: int = 4, image_size: int = 64, features: int = 100, hidden: int = 400
+    ) -> None:
+        super().__init__()
+        self.trunk = ConvTrunk(3 * frame_stack, image_size, hidden, batch_norm=False)
+        self.head = nn.Sequential(nn.Linear(hidden, features), nn.LayerNorm(features), nn.Tanh())
+        self.features = features
+
+    def forward(self, pixels: torch.Tensor) -> torch.Tensor:
+        return self.head(self.trunk(pixels))
+
+
+class Encoded(nn.Module):
+    """``head(encoder(observation), *rest)``: a network that sees learnt features.
+
+    The encoder is part of the network, so its loss trains it end to end.
+    """
+
+    def __init__(self, encoder: nn.Module, head: nn.Module) -> None:
+        super().__init__()
+        self.encoder, self.head = encoder, head
+
+    def forward(self, observation: torch.Tensor, *rest: torch.Tensor) -> torch.Tensor:
+        return self.head(self.encoder(observation), *rest)
+
+
+def _encoded(network: nn.Module, encoder: nn.Module | None) -> nn.Module:
+    return network if encoder is None else Encoded(encoder, network)
+
+
 def make_actor(
     obs_dim: int,
     action_dim: int,
@@ -59,9 +107,14 @@ def make_actor(
     obs_key="observation",
     action_key="action",
     hidden=(400, 300),
+    encoder: nn.Module | None = None,
 ) -> TensorDictModule:
-    """The actor as a TensorDictModule ``obs_key -> action_key``."""
-    actor = Actor(obs_dim, action_dim, max_action, hidden)
+    """The actor as a TensorDictModule ``obs_key -> action_key``.
+
+    With ``encoder`` (e.g. a :class:`PixelEncoder`), the actor sees ``encoder(obs)``, whose size
+    ``obs_dim`` is, and trains it with the actor loss.
+    """
+    actor = _encoded(Actor(obs_dim, action_dim, max_action, hidden), encoder)
     return TensorDictModule(actor, in_keys=[obs_key], out_keys=[action_key])
 
 
@@ -72,11 +125,16 @@ def make_critic(
     action_key="action",
     plan_step_key=None,
     hidden=(400, 300),
+    encoder: nn.Module | None = None,
 ) -> TensorDictModule:
     """The critic as a TensorDictModule writing ``state_action_value`` (TD3Loss's default key).
 
     With ``plan_step_key`` it reads the plan step too and is the DynE critic ``Q(s, w, i)``.
+    With ``encoder``, it sees ``encoder(obs)`` (of size ``obs_dim``) and trains it with the
+    critic loss.
     """
-    critic = Critic(obs_dim, action_dim, plan_step=plan_step_key is not None, hidden=hidden)
+    critic = _encoded(
+        Critic(obs_dim, action_dim, plan_step=plan_step_key is not None, hidden=hidden), encoder
+    )
     in_keys = [obs_key, action_key] + ([plan_step_key] if plan_step_key is not None else [])
     return TensorDictModule(critic, in_keys=in_keys, out_keys=["state_action_value"])

@@ -39,17 +39,25 @@ def _bottleneck_kernel(image_size: int) -> int:
     return image_size // 16
 
 
-class _GaussianStateNet(nn.Module):
-    """A frame stack ``(*B, C, H, W)`` to ``(mu, log sigma^2, z)`` of the state embedding."""
+class ConvTrunk(nn.Sequential):
+    """e_s's convolution stack: a frame stack ``(*B, C, H, W)`` to features ``(*B, hidden)``.
 
-    def __init__(self, channels: int, image_size: int, embed_dim: int, hidden: int) -> None:
-        super().__init__()
-        layers: list[nn.Module] = [nn.BatchNorm2d(channels)]
+    uint8 input is scaled to [0, 1]. Layers (reference): BatchNorm of the input, four 4x4 stride-2
+    convolutions with 32, 64, 128, 256 channels (ReLU, BatchNorm after all but the first), then a
+    ``image_size // 16`` convolution to ``hidden`` features (ReLU). ``batch_norm=False`` drops the
+    BatchNorm layers (for networks trained by RL losses; see
+    :class:`~dyne_torchrl.modules.agents.PixelEncoder`).
+    """
+
+    def __init__(
+        self, channels: int, image_size: int, hidden: int, batch_norm: bool = True
+    ) -> None:
+        layers: list[nn.Module] = [nn.BatchNorm2d(channels)] if batch_norm else []
         in_channels = channels
         for i, out_channels in enumerate(CONV_CHANNELS):
             layers.append(nn.Conv2d(in_channels, out_channels, 4, 2, 1))
             # The reference normalizes the input, not the first convolution's output.
-            if i > 0:
+            if batch_norm and i > 0:
                 layers.append(nn.BatchNorm2d(out_channels))
             layers.append(nn.ReLU())
             in_channels = out_channels
@@ -58,14 +66,25 @@ class _GaussianStateNet(nn.Module):
             nn.ReLU(),
             nn.Flatten(-3),
         ]
-        self.trunk = nn.Sequential(*layers)
+        super().__init__(*layers)
+
+    def forward(self, pixels: torch.Tensor) -> torch.Tensor:
+        batch = pixels.shape[:-3]
+        images = pixels_to_unit(pixels).reshape(-1, *pixels.shape[-3:])
+        return super().forward(images).reshape(*batch, -1)
+
+
+class _GaussianStateNet(nn.Module):
+    """A frame stack ``(*B, C, H, W)`` to ``(mu, log sigma^2, z)`` of the state embedding."""
+
+    def __init__(self, channels: int, image_size: int, embed_dim: int, hidden: int) -> None:
+        super().__init__()
+        self.trunk = ConvTrunk(channels, image_size, hidden)
         self.mean_head = nn.Linear(hidden, embed_dim)
         self.logvar_head = nn.Linear(hidden, embed_dim)
 
     def features(self, pixels: torch.Tensor) -> torch.Tensor:
-        batch = pixels.shape[:-3]
-        images = pixels_to_unit(pixels).reshape(-1, *pixels.shape[-3:])
-        return self.trunk(images).reshape(*batch, -1)
+        return self.trunk(pixels)
 
     def forward(self, pixels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         features = self.features(pixels)
@@ -93,9 +112,8 @@ class StateEncoder(TensorDictModule):
     [0, 1], or float already in [0, 1]) and writes ``out_keys`` = (mean, log-variance,
     reparameterized sample), each ``(*B, embed_dim)``.
 
-    Layers (reference): BatchNorm of the input, four 4x4 stride-2 convolutions with 32, 64, 128,
-    256 channels (ReLU, BatchNorm after all but the first), a 4x4 convolution to ``hidden``
-    features (ReLU), then linear heads for ``mu`` and ``log sigma^2``.
+    Layers (reference): the :class:`ConvTrunk` to ``hidden`` features, then linear heads for
+    ``mu`` and ``log sigma^2``.
 
     Args:
         frame_stack: RGB frames per stack.

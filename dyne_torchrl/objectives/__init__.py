@@ -4,5 +4,13 @@ from dyne_torchrl.objectives.decoder import DecoderLoss
 from dyne_torchrl.objectives.dyne import DynELoss
 from dyne_torchrl.objectives.dyne_td3 import DynETD3Loss, PlanReturns
 from dyne_torchrl.objectives.isometric import IsometricLoss
+from dyne_torchrl.objectives.state_action import StateActionDynELoss
 
-__all__ = ["DecoderLoss", "DynELoss", "DynETD3Loss", "IsometricLoss", "PlanReturns"]
+__all__ = [
+    "DecoderLoss",
+    "DynELoss",
+    "DynETD3Loss",
+    "IsometricLoss",
+    "PlanReturns",
+    "StateActionDynELoss",
+]
