@@ -279,6 +279,7 @@ class LeanTD3Update:
         return tensors
 
     def _replay(self, tensors: dict[str, torch.Tensor], actor: bool) -> dict[str, torch.Tensor]:
+        # The returned losses are the graph's static outputs: the next replay overwrites them.
         if self._static is None:
             self._static = {key: value.clone() for key, value in tensors.items()}
         for key, value in tensors.items():
@@ -294,7 +295,6 @@ class LeanTD3Update:
         need the optimizer state allocated); the state they changed is then put back, so the
         recorded graph starts from the parameters the run had."""
         saved = [t.clone() for t in self._state()]
-        fresh = not any(self.critic_optimizer.state) and not any(self.actor_optimizer.state)
         stream = torch.cuda.Stream()
         stream.wait_stream(torch.cuda.current_stream())
         with torch.cuda.stream(stream):
@@ -310,9 +310,9 @@ class LeanTD3Update:
             state = self._state()
             for tensor, before in zip(state, saved, strict=False):
                 tensor.copy_(before)
-            if fresh:  # the moments and step counts the warm-up created start at zero
-                for tensor in state[len(saved) :]:
-                    tensor.zero_()
+            # Optimizer state the warm-up created (moments, step counts): a fresh Adam's zeros.
+            for tensor in state[len(saved) :]:
+                tensor.zero_()
         return graph, out
 
 

@@ -31,7 +31,7 @@ from tensordict import TensorDict
 from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
-from dyne_torchrl.artifacts import build_or_load
+from dyne_torchrl.artifacts import ArtifactError, artifact_path, build_or_load
 from dyne_torchrl.data.pixel_windows import (
     PixelWindowDataset,
     make_pixel_window_dataset,
@@ -255,6 +255,7 @@ def train_state_action_dyne(
     data: PixelWindowDataset,
     device: torch.device,
     render_dir: Path | None = None,
+    progress_file: Path | None = None,
 ) -> tuple[StateActionDynE, list[dict[str, float]]]:
     """Trains SA-DynE on ``data``; returns the model and one dict of epoch means per epoch.
 
@@ -262,6 +263,11 @@ def train_state_action_dyne(
     ``windows_per_second`` (training steps only, sampling included, rendering excluded).
     With ``render_dir``, ``recon_epoch<N>.png`` is written there after every epoch, from the
     same ``render_windows`` windows, in eval mode with ``z = mu``.
+
+    With ``progress_file``, the model, optimizer, random state and history are saved there
+    (atomically) after every epoch, and a training that finds the file continues after its
+    last epoch: the reference's 200 epochs take hours on a CPU. A resumed run keeps the
+    schedule (epochs, KL sawtooth) but draws other batches than an uninterrupted one.
     """
     torch.manual_seed(config.seed)
     model = _make_model(config, data.action_dim).to(device)
@@ -273,19 +279,31 @@ def train_state_action_dyne(
         ),
     ]
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, amsgrad=True)
+    history: list[dict[str, float]] = []
+    if progress_file is not None and progress_file.exists():
+        history = _resume(progress_file, model, optimizer)
+        logger.info("SA-DynE resumes after epoch %d from %s", len(history), progress_file)
+    first_epoch = len(history) + 1
     # Batches of window indices, without replacement (the state pipeline's sampler); the
     # frame stacks are gathered from the stored frames on the CPU, then moved as uint8.
     indices = TensorDict({"window": torch.arange(len(data))}, batch_size=[len(data)])
-    sampler = window_sampler(indices, config.batch_size, config.seed, torch.device("cpu"))
+    sampler = window_sampler(
+        indices, config.batch_size, config.seed + first_epoch - 1, torch.device("cpu")
+    )
     render_batch = data[
         torch.linspace(0, len(data) - 1, min(config.render_windows, len(data))).long()
     ].to(device)
     steps = config.windows_per_epoch // config.batch_size
     if steps < 1:
         raise ValueError("windows_per_epoch must be at least batch_size.")
-    history: list[dict[str, float]] = []
     with logging_redirect_tqdm():
-        progress = tqdm(range(1, config.epochs + 1), desc="SA-DynE", unit="epoch")
+        progress = tqdm(
+            range(first_epoch, config.epochs + 1),
+            desc="SA-DynE",
+            unit="epoch",
+            initial=first_epoch - 1,
+            total=config.epochs,
+        )
         for epoch in progress:
             kl_scale = sawtooth_kl_schedule(epoch, config.kl_period, config.kl_constant_after)
             loss.kl_scale = kl_scale
@@ -322,8 +340,36 @@ def train_state_action_dyne(
                     render_batch,
                     predicted["predicted_frame_logits"],
                 )
+            if progress_file is not None:
+                _save_progress(progress_file, model, optimizer, history)
     model.eval()
     return model, history
+
+
+def _save_progress(file: Path, model, optimizer, history: list[dict[str, float]]) -> None:
+    state = {
+        "model": model.state_dict(),
+        "optimizer": optimizer.state_dict(),
+        "history": history,
+        "rng": torch.get_rng_state(),
+    }
+    tmp = file.with_name(file.name + ".tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, file)  # a kill mid-write leaves the previous epoch's file intact
+
+
+def _resume(file: Path, model, optimizer) -> list[dict[str, float]]:
+    try:
+        state = torch.load(file, map_location="cpu", weights_only=True)
+        model.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+    except Exception as err:
+        raise ArtifactError(
+            f"The SA-DynE training progress {file} is unreadable or does not fit these "
+            f"settings ({err!r}). Delete it to train from the first epoch: rm '{file}'"
+        ) from err
+    torch.set_rng_state(state["rng"])
+    return list(state["history"])
 
 
 @dataclass
@@ -393,7 +439,9 @@ def train_or_load_pixel_embedding(
         logger.info("SA-DynE reconstructions are written to %s", renders)
         start = time.perf_counter()
         with forked_rng(device):
-            model, history = train_state_action_dyne(config, windows, device, renders)
+            model, history = train_state_action_dyne(
+                config, windows, device, renders, progress_file
+            )
         torch.save(model.state_dict(), path / "model.pt")
         _save_config(path, config, {"history": history, "seconds": time.perf_counter() - start})
         return {"action_dim": windows.action_dim}
@@ -403,9 +451,13 @@ def train_or_load_pixel_embedding(
         model.load_state_dict(torch.load(path / "model.pt", map_location=device, weights_only=True))
         return model.eval(), json.loads((path / "metrics.json").read_text()), path
 
+    # Per-epoch progress beside the artifact, so that a killed training resumes.
+    model_path = artifact_path(cache_dir, "sa_dyne", config.model_key())
+    progress_file = model_path.with_name(model_path.name + ".progress.pt")
     model, model_metrics, model_dir = build_or_load(
         cache_dir, "sa_dyne", config.model_key(), build_model, load_model
     )
+    progress_file.unlink(missing_ok=True)  # the artifact is complete
     action_config = config.action_config()
     encoder = model.action_encoder
 

@@ -116,6 +116,8 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
         critic_optimizer.load_state_dict(state["critic_optimizer"])
         actor_optimizer.load_state_dict(state["actor_optimizer"])
         torch.set_rng_state(state["rng"])
+        if state.get("cuda_rng") is not None and torch.cuda.is_available():
+            torch.cuda.set_rng_state_all(state["cuda_rng"])
         steps, updates = int(state["steps"]), int(state["updates"])
         history = [(int(s), float(r)) for s, r in state["eval_history"]]
         log.info("Resumed %s at step %d", run_dir, steps)
@@ -131,6 +133,7 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
                 "critic_optimizer": critic_optimizer.state_dict(),
                 "actor_optimizer": actor_optimizer.state_dict(),
                 "rng": torch.get_rng_state(),
+                "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None,
                 "steps": steps,
                 "updates": updates,
                 "eval_history": history,

@@ -88,3 +88,39 @@ def test_the_pixels_config_group_holds_the_defaults():
     config = PixelEmbeddingConfig.from_hydra(cfg)
     assert config == PixelEmbeddingConfig(task="reacher_turn")
     assert config.action_config().lr == 3e-4 and config.iso is None
+
+
+def test_a_killed_training_resumes_after_its_last_epoch(tmp_path):
+    """Progress is saved every epoch; a training stopped after epoch 2 of 3 continues with
+    epoch 3 (the earlier history and weights kept), and a corrupt progress file is reported."""
+    import dataclasses
+
+    import pytest
+
+    from dyne_torchrl.artifacts import ArtifactError
+
+    data, device = _dataset(), torch.device("cpu")
+    progress = tmp_path / "progress.pt"
+    two = dataclasses.replace(TINY, epochs=2)
+    model_two, history_two = train_state_action_dyne(two, data, device, progress_file=progress)
+    assert progress.exists() and len(torch.load(progress, weights_only=True)["history"]) == 2
+
+    three = dataclasses.replace(TINY, epochs=3)
+    model, history = train_state_action_dyne(three, data, device, progress_file=progress)
+    assert [entry["epoch"] for entry in history] == [1, 2, 3]
+    assert history[:2] == history_two  # epochs 1-2 were not trained again
+    assert any(
+        not torch.equal(value, model_two.state_dict()[name])
+        for name, value in model.state_dict().items()
+        if value.is_floating_point()
+    )  # epoch 3 trained from epoch 2's weights
+
+    progress.write_bytes(b"not a checkpoint")
+    with pytest.raises(ArtifactError, match="Delete it to train from the first epoch"):
+        train_state_action_dyne(three, data, device, progress_file=progress)
+
+
+def test_the_cached_embedding_leaves_no_progress_file(tmp_path):
+    embedding = train_or_load_pixel_embedding(TINY, tmp_path)
+    assert not list(tmp_path.glob("*.progress.pt*"))
+    assert embedding.model_dir.exists()
