@@ -128,6 +128,19 @@ class EmbeddingConfig:
             return None
         return self.iso
 
+    def iso_key(self, target: str) -> dict[str, Any] | None:
+        """The iso settings that change ``target``'s training, for its cache key.
+
+        Leaves out ``iso.target`` and the other map's coefficient: iso-enc (``target=both``)
+        and iso on the encoder alone train the same encoder, and changing ``decoder_coeff``
+        must not retrain it.
+        """
+        iso = self.iso_for(target)
+        if iso is None:
+            return None
+        other = "decoder" if target == "encoder" else "encoder"
+        return {k: v for k, v in iso.items() if k not in ("target", f"{other}_coeff")}
+
     def data_key(self) -> dict[str, Any]:
         return window_dataset_key(
             self.task,
@@ -157,7 +170,7 @@ class EmbeddingConfig:
                     "predictor_state",
                 )
             },
-            "iso": _plain(self.iso_for("encoder")),
+            "iso": self.iso_key("encoder"),
         }
 
     def decoder_key(self) -> dict[str, Any]:
@@ -179,12 +192,8 @@ class EmbeddingConfig:
                     "stats_batches",
                 )
             },
-            "iso": _plain(self.iso_for("decoder")),
+            "iso": self.iso_key("decoder"),
         }
-
-
-def _plain(value: Mapping[str, Any] | None) -> dict[str, Any] | None:
-    return None if value is None else dict(value)
 
 
 @dataclass

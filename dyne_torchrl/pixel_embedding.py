@@ -183,13 +183,12 @@ class PixelEmbeddingConfig:
             "layers",
             "predicted_frames",
         )
-        iso = self.action_config().iso_for("encoder")
         return {
             "format": FORMAT_VERSION,
             "data": self.data_key(),
             "seed": self.seed,
             "model": {name: getattr(self, name) for name in names},
-            "iso": None if iso is None else dict(iso),
+            "iso": self.action_config().iso_key("encoder"),
         }
 
     def decoder_key(self) -> dict[str, Any]:
@@ -205,12 +204,11 @@ class PixelEmbeddingConfig:
             "norm",
             "stats_batches",
         )
-        iso = self.action_config().iso_for("decoder")
         return {
             "format": FORMAT_VERSION,
             "model": self.model_key(),
             "decoder": {name: getattr(self, name) for name in names},
-            "iso": None if iso is None else dict(iso),
+            "iso": self.action_config().iso_key("decoder"),
         }
 
 

@@ -157,6 +157,9 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
             frames_per_batch=frames_per_batch,
             total_frames=-(-remaining // frames_per_batch) * frames_per_batch,
             device=device,
+            # Our policies keep no per-episode state that InitTracker would reset (the plan
+            # executor carries its own): nothing to append to the env.
+            auto_register_policy_transforms=False,
         )
         progress = tqdm(total=cfg.total_steps, initial=steps, desc=agent_name, unit="step")
         start, start_steps = time.perf_counter(), steps

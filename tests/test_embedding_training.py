@@ -162,6 +162,40 @@ def test_config_from_hydra():
         EmbeddingConfig.from_hydra(_compose("+embedding.typo=1"))
 
 
+def test_cache_keys_hold_only_the_iso_settings_of_their_stage():
+    def config(*overrides):
+        return EmbeddingConfig.from_hydra(_compose(*overrides))
+
+    plain = config("iso=none")
+    iso_dec = config("iso=iso")
+    iso_enc_only = config("iso=iso", "iso.target=encoder")
+    iso_both = config("iso=iso", "iso.target=both")
+    # The encoder is the same whatever the decoder does ...
+    assert plain.encoder_key() == iso_dec.encoder_key()
+    assert iso_enc_only.encoder_key() == iso_both.encoder_key() != plain.encoder_key()
+    assert (
+        iso_both.encoder_key()
+        == config("iso=iso", "iso.target=both", "iso.decoder_coeff=0.5").encoder_key()
+    )
+    assert (
+        iso_both.encoder_key()
+        != config("iso=iso", "iso.target=both", "iso.encoder_coeff=0.5").encoder_key()
+    )
+    # ... and the decoder key follows the encoder's and its own iso settings.
+    assert iso_dec.decoder_key() != plain.decoder_key()
+    assert iso_dec.decoder_key() != iso_both.decoder_key()  # other encoder
+    assert (
+        iso_dec.iso_key("decoder")
+        == iso_both.iso_key("decoder")
+        == {
+            "kind": "iso",
+            "decoder_coeff": 1.0e-4,
+            "sampling": "data",
+        }
+    )
+    assert iso_dec.decoder_key() == config("iso=iso", "iso.encoder_coeff=0.5").decoder_key()
+
+
 def test_hydra_script_smoke(tmp_path):
     overrides = [
         f"cache_dir={tmp_path}",

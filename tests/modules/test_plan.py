@@ -67,3 +67,25 @@ def test_batched_envs_replan_independently():
     assert rollout["plan_step"].shape == (3, 8, 1)
     assert rollout["plan_step"][:, :, 0].tolist() == [[0, 1, 2, 3, 0, 1, 2, 3]] * 3
     assert counting.calls == 2
+
+
+def test_a_partial_reset_mid_plan_restarts_only_that_envs_plan():
+    from torchrl.envs.utils import step_mdp
+
+    env, policy, counting, _ = _setup(num_envs=3, episode_steps=100)
+    td = env.reset()
+    plan_steps, latents = [], []
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        for t in range(6):
+            td = policy(td)
+            plan_steps.append(td["plan_step"][:, 0].clone())
+            latents.append(td["latent_action"].clone())
+            td = step_mdp(env.step(td))
+            if t == 1:  # env 1 alone starts a new episode, halfway through its plan
+                td.set("_reset", torch.tensor([[False], [True], [False]]))
+                td = env.reset(td)
+    plan_steps = torch.stack(plan_steps, 1).tolist()
+    assert plan_steps == [[0, 1, 2, 3, 0, 1], [0, 1, 0, 1, 2, 3], [0, 1, 2, 3, 0, 1]]
+    assert counting.calls == 3  # t = 0 (all), t = 2 (env 1), t = 4 (envs 0 and 2)
+    assert torch.equal(latents[2][0], latents[1][0])  # env 0 keeps its plan ...
+    assert not torch.equal(latents[2][1], latents[1][1])  # ... env 1 has a new one
