@@ -139,7 +139,9 @@ class EmbeddingConfig:
         if iso is None:
             return None
         other = "decoder" if target == "encoder" else "encoder"
-        return {k: v for k, v in iso.items() if k not in ("target", f"{other}_coeff")}
+        key = {"sampling": "data"}  # IsometricLoss's default, so that omitting it is the same
+        key.update({k: v for k, v in iso.items() if k not in ("target", f"{other}_coeff")})
+        return key
 
     def data_key(self) -> dict[str, Any]:
         return window_dataset_key(

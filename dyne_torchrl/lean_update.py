@@ -29,34 +29,49 @@ from collections.abc import Sequence
 import torch
 import torch.nn.functional as F
 from tensordict import NestedKey, TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.data import TensorDictReplayBuffer
 from torchrl.objectives import TD3Loss
 from torchrl.objectives.utils import distance_loss
 
 from dyne_torchrl.modules.agents import Actor, Critic
-from dyne_torchrl.objectives.dyne_td3 import STEPS_TO_NEXT_OBS
+from dyne_torchrl.objectives.dyne_td3 import STEPS_TO_NEXT_OBS, _PlanStart
+
+# Modules that only route tensors between TensorDict entries (no maths of their own).
+_PLUMBING = (TensorDictModule, TensorDictSequential, nn.ModuleList, _PlanStart)
 
 Layers = list[tuple[torch.Tensor, torch.Tensor]]
 
 
-def _find(network: nn.Module, kind: type) -> tuple[tuple[str, ...], nn.Module]:
-    """The ``kind`` module inside ``network`` and its key path, if it is all the network learns.
+class UnsupportedNetworkError(TypeError):
+    """The loss's networks compute something the lean update does not."""
 
-    A wrapper with parameters of its own (a pixel encoder in front of the MLP, say) computes
-    something the lean update does not: such networks are refused.
+
+def _find(network: nn.Module, kind: type) -> tuple[tuple[str, ...], nn.Module]:
+    """The ``kind`` module inside ``network`` and its key path, if it is all the network computes.
+
+    Only TensorDict plumbing may wrap it (and DynE-TD3's plan-start tag); anything else, with or
+    without parameters (a pixel encoder, an observation normalizer), is refused.
     """
-    for name, module in network.named_modules():
-        if isinstance(module, kind):
-            inside = {id(p) for p in module.parameters()}
-            if all(id(p) in inside for p in network.parameters()):
-                return tuple(name.split(".")) if name else (), module
-            break
-    raise TypeError(
-        f"LeanTD3Update needs networks that are exactly the {kind.__name__} of "
-        f"dyne_torchrl.modules.agents (with parameter-free wrappers), got "
-        f"{type(network).__name__}. Use agent.update=torchrl for other networks."
+    found = next(
+        ((name, m) for name, m in network.named_modules() if isinstance(m, kind)), (None, None)
     )
+    inside = set() if found[1] is None else {id(m) for m in found[1].modules()}
+    for name, module in network.named_modules():
+        if id(module) not in inside and not isinstance(module, _PLUMBING):
+            raise UnsupportedNetworkError(
+                f"LeanTD3Update computes the {kind.__name__} of dyne_torchrl.modules.agents "
+                f"alone, but the network also holds a {type(module).__name__} ({name!r}). Use "
+                "agent.update=torchrl for such networks."
+            )
+    name, module = found
+    if module is None:
+        raise UnsupportedNetworkError(
+            f"LeanTD3Update needs the {kind.__name__} of dyne_torchrl.modules.agents inside "
+            f"{type(network).__name__}. Use agent.update=torchrl for other networks."
+        )
+    return (tuple(name.split(".")) if name else ()), module
 
 
 def _linear_layers(params: TensorDictBase, prefix: tuple[str, ...], mlp: nn.Sequential) -> Layers:
@@ -67,7 +82,7 @@ def _linear_layers(params: TensorDictBase, prefix: tuple[str, ...], mlp: nn.Sequ
             key = (*prefix, "net", str(index))
             layers.append((params.get((*key, "weight")), params.get((*key, "bias"))))
         elif not isinstance(layer, nn.ReLU):
-            raise TypeError(
+            raise UnsupportedNetworkError(
                 f"LeanTD3Update supports Linear/ReLU MLPs, found {type(layer).__name__}. "
                 "Use agent.update=torchrl."
             )
@@ -114,6 +129,9 @@ class LeanTD3Update:
     - actor (eq. 5): ``-mean(Q_1(s, pi(s), 0))``, gradients to the actor only;
     - targets: ``theta' <- theta' + tau (theta - theta')``.
 
+    Build it once the loss is on its device: it holds the loss's tensors, and ``Module.to``
+    replaces buffers (the target networks) with new ones.
+
     Args:
         loss: a ``TD3Loss`` (or ``DynETD3Loss``) over :class:`~dyne_torchrl.modules.agents.Actor`
             and :class:`~dyne_torchrl.modules.agents.Critic` networks.
@@ -147,7 +165,6 @@ class LeanTD3Update:
         self.gamma = float(gamma)
         self.policy_noise, self.noise_clip = float(loss.policy_noise), float(loss.noise_clip)
         self.loss_function = loss.loss_function
-        self.min_action, self.max_action = loss.min_action, loss.max_action
 
         actor_prefix, actor = _find(loss.actor_network, Actor)
         critic_prefix, critic = _find(loss.qvalue_network, Critic)
@@ -162,6 +179,11 @@ class LeanTD3Update:
         )
         self.repeat, self.plan_step = critic.repeat, critic.plan_step
         critic_in = loss.qvalue_network.in_keys
+        if loss.actor_network.in_keys[0] != critic_in[0]:
+            raise UnsupportedNetworkError(
+                f"The actor reads {loss.actor_network.in_keys[0]!r} and the critic "
+                f"{critic_in[0]!r}; LeanTD3Update needs one observation. Use agent.update=torchrl."
+            )
         self.keys = {
             "observation": critic_in[0],
             "action": loss.tensor_keys.action,
@@ -212,7 +234,7 @@ class LeanTD3Update:
         with torch.no_grad():
             next_obs = batch["next_observation"]
             next_action = self.policy(self.actor_target, next_obs) + noise
-            next_action = next_action.clamp(self.min_action, self.max_action)
+            next_action = next_action.clamp(self.loss.min_action, self.loss.max_action)
             next_q = _twin_mlp(
                 self.critic_input(next_obs, next_action, plan_start), self.critic_target
             ).amin(0)
@@ -281,7 +303,8 @@ class LeanTD3Update:
     def _replay(self, tensors: dict[str, torch.Tensor], actor: bool) -> dict[str, torch.Tensor]:
         # The returned losses are the graph's static outputs: the next replay overwrites them.
         if self._static is None:
-            self._static = {key: value.clone() for key, value in tensors.items()}
+            device = self.critic[0][0].device  # static inputs live beside the weights
+            self._static = {key: value.to(device).clone() for key, value in tensors.items()}
         for key, value in tensors.items():
             self._static[key].copy_(value, non_blocking=True)
         if actor not in self._graphs:

@@ -350,6 +350,7 @@ def _save_progress(file: Path, model, optimizer, history: list[dict[str, float]]
         "optimizer": optimizer.state_dict(),
         "history": history,
         "rng": torch.get_rng_state(),
+        "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None,
     }
     tmp = file.with_name(file.name + ".tmp")
     torch.save(state, tmp)
@@ -367,6 +368,8 @@ def _resume(file: Path, model, optimizer) -> list[dict[str, float]]:
             f"settings ({err!r}). Delete it to train from the first epoch: rm '{file}'"
         ) from err
     torch.set_rng_state(state["rng"])
+    if state.get("cuda_rng") is not None and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda_rng"])
     return list(state["history"])
 
 

@@ -89,7 +89,12 @@ def make_update_step(cfg: DictConfig, agent, replay_buffer, critic_optimizer, ac
 
     Returns ``(update, sample)``: ``update(sample(), index)`` is one update.
     """
-    from dyne_torchrl.lean_update import LeanTD3Update, ReplaySampler, sampler_roles
+    from dyne_torchrl.lean_update import (
+        LeanTD3Update,
+        ReplaySampler,
+        UnsupportedNetworkError,
+        sampler_roles,
+    )
 
     agent_cfg = cfg.agent
     mode = agent_cfg.get("update", "auto")
@@ -108,7 +113,7 @@ def make_update_step(cfg: DictConfig, agent, replay_buffer, critic_optimizer, ac
                 gamma=agent_cfg.gamma,
                 **fast,
             )
-        except TypeError:
+        except UnsupportedNetworkError:
             if mode == "lean":
                 raise
             log.info("agent.update=auto: these networks take the TorchRL update (TD3Loss).")

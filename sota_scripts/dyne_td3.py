@@ -115,9 +115,10 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
         agent.loss.load_state_dict(state["loss"])
         critic_optimizer.load_state_dict(state["critic_optimizer"])
         actor_optimizer.load_state_dict(state["actor_optimizer"])
-        torch.set_rng_state(state["rng"])
+        # The checkpoint is read onto `device`; RNG states must be CPU byte tensors.
+        torch.set_rng_state(state["rng"].cpu())
         if state.get("cuda_rng") is not None and torch.cuda.is_available():
-            torch.cuda.set_rng_state_all(state["cuda_rng"])
+            torch.cuda.set_rng_state_all([rng.cpu() for rng in state["cuda_rng"]])
         steps, updates = int(state["steps"]), int(state["updates"])
         history = [(int(s), float(r)) for s, r in state["eval_history"]]
         log.info("Resumed %s at step %d", run_dir, steps)
