@@ -29,7 +29,6 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
-from torchrl.data import SamplerWithoutReplacement, TensorDictReplayBuffer, TensorStorage
 from torchrl.objectives import LossModule
 from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
@@ -229,19 +228,45 @@ def forked_rng(device: torch.device):
     return torch.random.fork_rng(devices=[device], device_type=device.type)
 
 
-def window_sampler(
-    windows: TensorDict, batch_size: int, seed: int, device: torch.device
-) -> TensorDictReplayBuffer:
+class WindowBatches:
     """Batches of windows drawn without replacement, reshuffled once the data is exhausted.
 
-    This matches the reference, which iterates a shuffled loader over the cached windows.
+    This matches the reference, which iterates a shuffled loader over the cached windows. The
+    order is exactly that of TorchRL's ``TensorDictReplayBuffer`` with
+    ``SamplerWithoutReplacement(drop_last=True)`` and the same generator (a ``randperm`` of the
+    windows, cut into consecutive batches, redrawn when less than a batch is left; a test checks
+    it), but a batch is a few index operations on tensors held in memory: 0.05 ms instead of
+    about 2.8 ms through the replay buffer here, which was 40% of an embedding training step.
     """
-    return TensorDictReplayBuffer(
-        storage=TensorStorage(windows.to(device)),
-        sampler=SamplerWithoutReplacement(drop_last=True),
-        batch_size=batch_size,
-        generator=torch.Generator().manual_seed(seed),
-    )
+
+    def __init__(self, windows: TensorDict, batch_size: int, seed: int, device: torch.device):
+        # In memory on `device` (a cached dataset is memory-mapped): 100k windows are ~25 MB.
+        windows = windows.to(device)
+        self.windows = windows.clone() if windows.is_memmap() else windows
+        self._leaves = dict(self.windows.items(include_nested=True, leaves_only=True))
+        self.batch_size, self.size = int(batch_size), len(self.windows)
+        if self.size < self.batch_size:
+            raise ValueError(
+                f"{self.size} windows cannot fill a batch of {self.batch_size}: lower "
+                "embedding.batch_size or raise embedding.dataset_size."
+            )
+        self.generator = torch.Generator().manual_seed(seed)
+        self._order = torch.empty(0, dtype=torch.long)
+
+    def sample(self) -> TensorDict:
+        if self._order.numel() < self.batch_size:  # drop_last: the remainder is never used
+            self._order = torch.randperm(self.size, generator=self.generator)
+        index, self._order = self._order[: self.batch_size], self._order[self.batch_size :]
+        index = index.to(self.windows.device)
+        batch = {key: value[index] for key, value in self._leaves.items()}
+        return TensorDict(batch, batch_size=[self.batch_size], device=self.windows.device)
+
+
+def window_sampler(
+    windows: TensorDict, batch_size: int, seed: int, device: torch.device
+) -> WindowBatches:
+    """The window batches the embedding stages train on (see :class:`WindowBatches`)."""
+    return WindowBatches(windows, batch_size, seed, device)
 
 
 def total_loss(losses: TensorDict) -> torch.Tensor:

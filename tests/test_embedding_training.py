@@ -216,3 +216,34 @@ def test_hydra_script_smoke(tmp_path):
         assert result.returncode == 0, result.stderr[-3000:]
     assert "Reusing decoder" in result.stderr + result.stdout
     assert len(list(tmp_path.glob("decoder-*/decoder.pt"))) == 1
+
+
+def test_window_batches_follow_torchrls_sampler_without_replacement():
+    """The same batches, in the same order, as TorchRL's replay buffer with
+    SamplerWithoutReplacement(drop_last=True) and the same generator, across reshuffles."""
+    from tensordict import TensorDict
+    from torchrl.data import SamplerWithoutReplacement, TensorDictReplayBuffer, TensorStorage
+
+    from dyne_torchrl.embedding_training import WindowBatches
+
+    windows = TensorDict(
+        {"index": torch.arange(300), "nested": {"x": torch.randn(300, 4, 2)}}, batch_size=[300]
+    )
+    reference = TensorDictReplayBuffer(
+        storage=TensorStorage(windows),
+        sampler=SamplerWithoutReplacement(drop_last=True),
+        batch_size=64,
+        generator=torch.Generator().manual_seed(5),
+    )
+    ours = WindowBatches(windows, 64, seed=5, device=torch.device("cpu"))
+    seen = []
+    for _ in range(12):  # 4 batches a pass (44 windows dropped), 3 passes
+        expected, batch = reference.sample(), ours.sample()
+        assert batch.batch_size == (64,)
+        assert torch.equal(batch["index"], expected["index"])
+        assert torch.equal(batch["nested", "x"], expected["nested", "x"])
+        seen.append(batch["index"])
+    first_pass = torch.cat(seen[:4])
+    assert first_pass.unique().numel() == 256  # without replacement within a pass
+    with pytest.raises(ValueError, match="cannot fill a batch"):
+        WindowBatches(windows[:10], 64, seed=0, device=torch.device("cpu"))
