@@ -21,6 +21,7 @@ from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 
 from dyne_torchrl.envs import OBSERVATION_KINDS, StateEncoderTransform, make_env
+from dyne_torchrl.lean_update import require_cuda
 from dyne_torchrl.modules.agents import PixelEncoder, make_actor, make_critic
 from dyne_torchrl.modules.plan import PlanExecutor, plan_primer
 from dyne_torchrl.modules.state_action import StateEncoder
@@ -243,11 +244,8 @@ def make_optimizers(cfg: DictConfig, loss: TD3Loss):
 
     critic_params = trainable(loss.qvalue_network_params)
     capturable = bool(cfg.agent.get("cudagraphs", False))
-    if capturable and critic_params[0].device.type != "cuda":
-        raise ValueError(
-            f"agent.cudagraphs=true needs the networks on a CUDA device, they are on "
-            f"{critic_params[0].device}. Set agent.cudagraphs=false, or run on a GPU."
-        )
+    if capturable:  # checked before Adam is built: capturable state must live on the GPU
+        require_cuda(critic_params[0].device)
     options = {"fused": True, "capturable": capturable}
     critic = torch.optim.Adam(critic_params, lr=cfg.agent.lr_critic, **options)
     actor = torch.optim.Adam(trainable(loss.actor_network_params), lr=cfg.agent.lr_actor, **options)

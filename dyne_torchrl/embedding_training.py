@@ -110,16 +110,7 @@ class EmbeddingConfig:
     @classmethod
     def from_hydra(cls, cfg: DictConfig) -> EmbeddingConfig:
         """Reads the ``env``, ``embedding`` and ``iso`` groups and ``seed`` of a Hydra config."""
-        embedding = OmegaConf.to_container(cfg.embedding, resolve=True)
-        embedding.pop("name", None)  # the group's option, not a setting
-        iso = OmegaConf.to_container(cfg.iso, resolve=True) if "iso" in cfg else None
-        return cls(
-            task=cfg.env.name,
-            seed=cfg.seed,
-            episode_steps=cfg.env.max_episode_steps,
-            iso=iso if iso and iso.get("kind") is not None else None,
-            **embedding,
-        )
+        return cls(**hydra_settings(cfg))
 
     def iso_for(self, target: str) -> Mapping[str, Any] | None:
         """The iso settings if they regularize ``target`` (``"encoder"``/``"decoder"``)."""
@@ -179,22 +170,38 @@ class EmbeddingConfig:
         return {
             "format": FORMAT_VERSION,
             "encoder": self.encoder_key(),
-            "decoder": {
-                name: getattr(self, name)
-                for name in (
-                    "hidden",
-                    "dec_layers",
-                    "decoder_epochs",
-                    "decoder_steps_per_epoch",
-                    "batch_size",
-                    "lr",
-                    "eta",
-                    "norm",
-                    "stats_batches",
-                )
-            },
+            "decoder": {name: getattr(self, name) for name in DECODER_SETTINGS},
             "iso": self.iso_key("decoder"),
         }
+
+
+#: The settings of the action decoder stage (SPEC §3), shared by the state and pixel embeddings.
+DECODER_SETTINGS = (
+    "hidden",
+    "dec_layers",
+    "decoder_epochs",
+    "decoder_steps_per_epoch",
+    "batch_size",
+    "lr",
+    "eta",
+    "norm",
+    "stats_batches",
+)
+
+
+def hydra_settings(cfg: DictConfig) -> dict[str, Any]:
+    """The embedding settings a Hydra config holds: the ``embedding`` group, the task, its
+    episode length and the seed, and the ``iso`` group (None when it regularizes nothing)."""
+    embedding = OmegaConf.to_container(cfg.embedding, resolve=True)
+    embedding.pop("name", None)  # the group's option, not a setting
+    iso = OmegaConf.to_container(cfg.iso, resolve=True) if "iso" in cfg else None
+    return {
+        "task": cfg.env.name,
+        "seed": cfg.seed,
+        "episode_steps": cfg.env.max_episode_steps,
+        "iso": iso if iso and iso.get("kind") is not None else None,
+        **embedding,
+    }
 
 
 @dataclass
@@ -260,13 +267,6 @@ class WindowBatches:
         index = index.to(self.windows.device)
         batch = {key: value[index] for key, value in self._leaves.items()}
         return TensorDict(batch, batch_size=[self.batch_size], device=self.windows.device)
-
-
-def window_sampler(
-    windows: TensorDict, batch_size: int, seed: int, device: torch.device
-) -> WindowBatches:
-    """The window batches the embedding stages train on (see :class:`WindowBatches`)."""
-    return WindowBatches(windows, batch_size, seed, device)
 
 
 def total_loss(losses: TensorDict) -> torch.Tensor:
@@ -381,7 +381,7 @@ def encoder_stage(
     optimizer = torch.optim.Adam(
         [*encoder.parameters(), *predictor.parameters()], lr=config.lr, amsgrad=True
     )
-    sampler = window_sampler(data.windows, config.batch_size, config.seed, device)
+    sampler = WindowBatches(data.windows, config.batch_size, config.seed, device)
     return encoder, predictor, Stage(losses, optimizer, sampler.sample)
 
 
@@ -423,7 +423,7 @@ def decoder_stage(
     """d_a, untrained but with its latent statistics, with eq. 3 (and eq. 10 when iso targets
     the decoder) against the frozen e_a."""
     encoder_mean = encoder.mean_map()
-    sampler = window_sampler(data.windows, config.batch_size, config.seed, device)
+    sampler = WindowBatches(data.windows, config.batch_size, config.seed, device)
     decoder = ActionDecoder(
         encoder.action_dim,
         config.k,

@@ -117,6 +117,15 @@ def _twin_mlp(x: torch.Tensor, layers: Layers) -> torch.Tensor:
     return h.transpose(1, 2)
 
 
+def require_cuda(device: torch.device) -> None:
+    """CUDA graphs (``agent.cudagraphs``) exist on CUDA devices only."""
+    if device.type != "cuda":
+        raise ValueError(
+            f"agent.cudagraphs=true needs the networks on a CUDA device, they are on {device}. "
+            "Set agent.cudagraphs=false, or run with device=cuda on a GPU machine."
+        )
+
+
 class LeanTD3Update:
     """One TD3 / DynE-TD3 update on the parameters and optimizers of ``loss``.
 
@@ -204,12 +213,7 @@ class LeanTD3Update:
             self._actor_loss = torch.compile(self.actor_loss, dynamic=False)
         self.cudagraphs = cudagraphs
         if cudagraphs:
-            device = self.critic[0][0].device
-            if device.type != "cuda":
-                raise ValueError(
-                    f"agent.cudagraphs=true needs the networks on a CUDA device, they are on "
-                    f"{device}. Set agent.cudagraphs=false (or device=cuda on a GPU machine)."
-                )
+            require_cuda(self.critic[0][0].device)
             self._graphs: dict[bool, tuple[torch.cuda.CUDAGraph, dict]] = {}
             self._static: dict[str, torch.Tensor] | None = None
 
@@ -373,4 +377,10 @@ def sampler_roles(update: LeanTD3Update, stored_keys: Sequence[NestedKey]) -> di
     return roles
 
 
-__all__ = ["LeanTD3Update", "ReplaySampler", "sampler_roles"]
+__all__ = [
+    "LeanTD3Update",
+    "ReplaySampler",
+    "UnsupportedNetworkError",
+    "require_cuda",
+    "sampler_roles",
+]

@@ -40,13 +40,15 @@ from dyne_torchrl.data.pixel_windows import (
 from dyne_torchrl.data.windows import WindowDataset
 from dyne_torchrl.embedding_training import (
     ACTION_BOUND,
+    DECODER_SETTINGS,
     EmbeddingConfig,
+    WindowBatches,
     fit_step,
     forked_rng,
+    hydra_settings,
     isometric_losses,
     load_decoder_artifact,
     train_decoder,
-    window_sampler,
 )
 from dyne_torchrl.modules.action_embedding import ActionDecoder
 from dyne_torchrl.modules.state_action import StateActionDynE
@@ -114,17 +116,8 @@ class PixelEmbeddingConfig:
     @classmethod
     def from_hydra(cls, cfg: DictConfig) -> PixelEmbeddingConfig:
         """Reads the ``env``, ``obs``, ``embedding`` (``pixels``), ``iso`` groups and ``seed``."""
-        embedding = OmegaConf.to_container(cfg.embedding, resolve=True)
-        embedding.pop("name", None)  # the group's option, not a setting
-        iso = OmegaConf.to_container(cfg.iso, resolve=True) if "iso" in cfg else None
         return cls(
-            task=cfg.env.name,
-            seed=cfg.seed,
-            episode_steps=cfg.env.max_episode_steps,
-            image_size=cfg.obs.image_size,
-            frame_stack=cfg.obs.frame_stack,
-            iso=iso if iso and iso.get("kind") is not None else None,
-            **embedding,
+            image_size=cfg.obs.image_size, frame_stack=cfg.obs.frame_stack, **hydra_settings(cfg)
         )
 
     def action_config(self) -> EmbeddingConfig:
@@ -193,21 +186,10 @@ class PixelEmbeddingConfig:
 
     def decoder_key(self) -> dict[str, Any]:
         """What determines d_a: the SA-DynE model, the decoder settings, iso on the decoder."""
-        names = (
-            "hidden",
-            "dec_layers",
-            "decoder_epochs",
-            "decoder_steps_per_epoch",
-            "batch_size",
-            "lr",
-            "eta",
-            "norm",
-            "stats_batches",
-        )
         return {
             "format": FORMAT_VERSION,
             "model": self.model_key(),
-            "decoder": {name: getattr(self, name) for name in names},
+            "decoder": {name: getattr(self, name) for name in DECODER_SETTINGS},
             "iso": self.action_config().iso_key("decoder"),
         }
 
@@ -285,7 +267,7 @@ def train_state_action_dyne(
     # Batches of window indices, without replacement (the state pipeline's sampler); the
     # frame stacks are gathered from the stored frames on the CPU, then moved as uint8.
     indices = TensorDict({"window": torch.arange(len(data))}, batch_size=[len(data)])
-    sampler = window_sampler(
+    sampler = WindowBatches(
         indices, config.batch_size, config.seed + first_epoch - 1, torch.device("cpu")
     )
     render_batch = data[
