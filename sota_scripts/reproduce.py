@@ -24,6 +24,7 @@ import os
 import shlex
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
 
@@ -124,13 +125,21 @@ def commands(
 
 
 def run_commands(
-    lines: list[list[str]], env: dict[str, str], prefix: list[str], concurrent: bool
+    lines: list[list[str]],
+    env: dict[str, str],
+    prefix: list[str],
+    concurrent: bool,
+    start: Callable[..., subprocess.Popen] = subprocess.Popen,
 ) -> None:
-    """Run the multiruns from the repository root, one after another or all at once."""
+    """Run the multiruns from the repository root, one after another or all at once.
+
+    ``start(args, cwd=..., env=...)`` starts one multirun and returns a handle with ``wait()``
+    and ``returncode`` (``subprocess.Popen`` unless a caller, e.g. a test, passes its own).
+    """
     started = []
     for line in lines:
         print(shlex.join(prefix + line), flush=True)
-        started.append(subprocess.Popen([sys.executable, *line[1:]], cwd=ROOT, env=env))
+        started.append(start([sys.executable, *line[1:]], cwd=ROOT, env=env))
         if not concurrent and started[-1].wait():
             break
     for process, line in zip(started, lines, strict=False):
@@ -141,7 +150,10 @@ def run_commands(
             )
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(
+    argv: list[str] | None = None, start: Callable[..., subprocess.Popen] = subprocess.Popen
+) -> None:
+    """The command line; ``start`` launches each multirun (see :func:`run_commands`)."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument(
         "--figure",
@@ -206,7 +218,7 @@ def main(argv: list[str] | None = None) -> None:
         )
         return
     # A submitit_slurm multirun only waits on its cluster jobs: submit all of them at once.
-    run_commands(lines, env, prefix, concurrent=args.launcher == "submitit_slurm")
+    run_commands(lines, env, prefix, concurrent=args.launcher == "submitit_slurm", start=start)
     png, table = summarize([out], out, budget.table_steps, name)
     print(table.read_text())
     print(f"Wrote {png} and {table}")

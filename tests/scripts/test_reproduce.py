@@ -154,24 +154,14 @@ class FakeMultirun:
         return self.returncode
 
 
-@pytest.fixture
-def fake_multiruns(monkeypatch):
-    """Makes reproduce.py's multiruns fake ones; returns the list of their calls."""
-
-    def install(module, fail=False):
-        calls = []
-        monkeypatch.setattr(
-            module.subprocess, "Popen", functools.partial(FakeMultirun, calls, fail)
-        )
-        return calls
-
-    return install
-
-
-def test_runs_the_multiruns_then_plots(tmp_path, fake_multiruns, capsys):
-    module = _reproduce()
-    calls = fake_multiruns(module)
-    module.main(["--figure", "5", "--seeds", "2", "--launcher", "joblib", "--out", str(tmp_path)])
+def test_runs_the_multiruns_then_plots(tmp_path, capsys):
+    # The fake is handed to main() only: nothing shared (subprocess itself, which matplotlib's
+    # first import uses to build its font cache) is patched.
+    module, calls = _reproduce(), []
+    module.main(
+        ["--figure", "5", "--seeds", "2", "--launcher", "joblib", "--out", str(tmp_path)],
+        start=functools.partial(FakeMultirun, calls, False),
+    )
     assert [args[3:5] for args, _, _ in calls] == [
         ["env=reacher_vertical", "agent=td3"],
         ["env=reacher_vertical", "agent=dyne_td3"],
@@ -187,11 +177,13 @@ def test_runs_the_multiruns_then_plots(tmp_path, fake_multiruns, capsys):
     assert table in capsys.readouterr().out
 
 
-def test_a_failed_multirun_stops_before_the_next(tmp_path, fake_multiruns):
-    module = _reproduce()
-    calls = fake_multiruns(module, fail=True)
+def test_a_failed_multirun_stops_before_the_next(tmp_path):
+    module, calls = _reproduce(), []
     with pytest.raises(SystemExit, match="agent=td3"):
-        module.main(["--figure", "4", "--out", str(tmp_path)])
+        module.main(
+            ["--figure", "4", "--out", str(tmp_path)],
+            start=functools.partial(FakeMultirun, calls, True),
+        )
     assert len(calls) == 1
     assert not (tmp_path / "figure4.png").exists()
 
