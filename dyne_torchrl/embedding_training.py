@@ -21,7 +21,7 @@ import logging
 import os
 import time
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +35,7 @@ from tqdm.contrib.logging import logging_redirect_tqdm
 
 from dyne_torchrl.artifacts import build_or_load
 from dyne_torchrl.data.windows import WindowDataset, make_window_dataset, window_dataset_key
+from dyne_torchrl.embedding_geometry import decoder_geometry, encoder_geometry
 from dyne_torchrl.modules.action_embedding import ActionDecoder, ActionEncoder, DynamicsPredictor
 from dyne_torchrl.objectives.decoder import DecoderLoss
 from dyne_torchrl.objectives.dyne import DynELoss
@@ -47,6 +48,15 @@ FORMAT_VERSION = 1
 
 #: Which maps each value of ``iso.target`` regularizes.
 ISO_TARGETS = {"decoder": ("decoder",), "encoder": ("encoder",), "both": ("encoder", "decoder")}
+
+#: ``iso.latent_metric``: the metric of the latent space in which isometry is measured.
+#: ``whitened``: the identity on the decoder's input ``w = (z - m) / s`` (the seed's code, which
+#: regularizes the decoder alone); ``raw``: the identity on the encoder's output ``z``, the only
+#: latent metric known while the encoder trains (its statistics come after), so the decoder then
+#: uses ``G = diag(s^2)`` on ``w``, the pullback of that metric. ``auto`` picks ``whitened`` for
+#: ``iso.target=decoder`` and ``raw`` when the encoder is regularized (alone or with the decoder,
+#: iso-enc), so that both maps of iso-enc are isometric in one metric.
+LATENT_METRICS = ("auto", "whitened", "raw")
 
 #: The action box of every reacher task is [-1, 1]^action_dim: the encoder's "box" sampling
 #: range for the isometric loss.
@@ -102,10 +112,40 @@ class EmbeddingConfig:
     iso: Mapping[str, Any] | None = None
 
     def __post_init__(self) -> None:
-        if self.iso is not None and self.iso.get("target") not in ISO_TARGETS:
+        if self.iso is None:
+            return
+        if self.iso.get("target") not in ISO_TARGETS:
             raise ValueError(
                 f"iso.target must be one of {sorted(ISO_TARGETS)}, got {self.iso.get('target')!r}."
             )
+        metric = self.iso.get("latent_metric", "auto")
+        if metric not in LATENT_METRICS:
+            raise ValueError(
+                f"iso.latent_metric must be one of {list(LATENT_METRICS)}, got {metric!r}."
+            )
+        if metric == "whitened" and "encoder" in ISO_TARGETS[self.iso["target"]]:
+            raise ValueError(
+                f"iso.latent_metric=whitened cannot apply to the encoder (iso.target="
+                f"{self.iso['target']}): its whitening is known only after it is trained. Use "
+                "iso.latent_metric=raw (or auto)."
+            )
+
+    def latent_metric(self) -> str:
+        """``"whitened"`` or ``"raw"``: ``iso.latent_metric`` with ``auto`` resolved."""
+        metric = "auto" if self.iso is None else self.iso.get("latent_metric", "auto")
+        if metric != "auto":
+            return metric
+        return "whitened" if self.iso is None or self.iso["target"] == "decoder" else "raw"
+
+    def without_decoder_iso(self) -> EmbeddingConfig:
+        """The same embedding with ``nu_d = 0``: the decoder the regularized one is compared
+        with (same encoder, iso on the encoder kept)."""
+        if self.iso_for("decoder") is None:
+            return self
+        iso = None
+        if self.iso_for("encoder") is not None:
+            iso = {**self.iso, "target": "encoder", "latent_metric": "raw"}
+        return replace(self, iso=iso)
 
     @classmethod
     def from_hydra(cls, cfg: DictConfig) -> EmbeddingConfig:
@@ -131,6 +171,13 @@ class EmbeddingConfig:
         other = "decoder" if target == "encoder" else "encoder"
         key = {"sampling": "data"}  # IsometricLoss's default, so that omitting it is the same
         key.update({k: v for k, v in iso.items() if k not in ("target", f"{other}_coeff")})
+        # Settings added later enter a key only away from their defaults, so that the
+        # artifacts made before they existed keep their keys.
+        key.pop("latent_metric", None)
+        if target == "decoder" and self.latent_metric() == "raw":
+            key["latent_metric"] = "raw"  # the encoder is always measured in raw z
+        if key.get("reduction", "mean") == "mean":
+            key.pop("reduction", None)
         return key
 
     def data_key(self) -> dict[str, Any]:
@@ -216,6 +263,8 @@ class TrainedEmbedding:
         encoder_dir, decoder_dir: the cache directories of the two stages.
         metrics: per stage, the last-epoch means of every loss entry and the training's
             wall-clock ``seconds`` (data generation excluded).
+        geometry: per stage, the map's geometry (:mod:`dyne_torchrl.embedding_geometry`;
+            the decoder's against the ``nu_d = 0`` decoder of the same encoder).
     """
 
     encoder: ActionEncoder
@@ -225,6 +274,7 @@ class TrainedEmbedding:
     encoder_dir: Path
     decoder_dir: Path
     metrics: dict[str, dict[str, float]]
+    geometry: dict[str, dict[str, float]] = field(default_factory=dict)
 
 
 def forked_rng(device: torch.device):
@@ -343,16 +393,29 @@ def isometric_losses(
     iso = config.iso_for(target)
     if iso is None:
         return []
+    metric_in = None
+    if target == "decoder":
+        metric_in = decoder_metric(config, map_module)
     return [
         IsometricLoss(
             map_module,
             kind=iso["kind"],
             coeff=iso[f"{target}_coeff"],
+            metric_in=metric_in,
             sampling=iso.get("sampling", "data"),
+            reduction=iso.get("reduction", "mean"),
             bound=bound,
             write_output=write_output and iso.get("sampling", "data") == "data",
         )
     ]
+
+
+def decoder_metric(config: EmbeddingConfig, decoder: ActionDecoder) -> torch.Tensor | None:
+    """``G`` on the decoder's input ``w`` for ``iso.latent_metric`` (see ``LATENT_METRICS``):
+    None (identity) when whitened, ``diag(s^2)`` (the raw latent's metric) when raw."""
+    if config.latent_metric() == "whitened":
+        return None
+    return torch.diag(decoder.latent_std.square())
 
 
 @dataclass
@@ -471,11 +534,22 @@ def train_decoder(
     return decoder, metrics
 
 
+#: The file of an encoder or decoder artifact that holds its geometry.
+GEOMETRY = "geometry.json"
+
+
 def _save(path: Path, config: EmbeddingConfig, metrics: dict[str, float], **modules) -> None:
     for name, module in modules.items():
         torch.save(module.state_dict(), path / f"{name}.pt")
     OmegaConf.save(OmegaConf.create(asdict(config)), path / "config.yaml")
     (path / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True))
+
+
+def read_geometry(path: Path, measure: Callable[[], dict[str, float]]) -> dict[str, float]:
+    """The geometry an artifact recorded, or ``measure()`` for one made before artifacts did
+    (measured again at each load: a finished artifact is never rewritten)."""
+    file = path / GEOMETRY
+    return json.loads(file.read_text()) if file.exists() else measure()
 
 
 def _load_state(module: torch.nn.Module, file: Path, device: torch.device) -> None:
@@ -524,6 +598,8 @@ def train_or_load_embedding(
             encoder, predictor, metrics = train_encoder(config, windows, device)
         metrics["seconds"] = time.perf_counter() - start
         _save(path, config, metrics, encoder=encoder, predictor=predictor)
+        geometry = measure_encoder(encoder)
+        (path / GEOMETRY).write_text(json.dumps(geometry, indent=2, sort_keys=True))
         return {
             "action_dim": encoder.action_dim,
             "embed_dim": encoder.embed_dim,
@@ -546,9 +622,29 @@ def train_or_load_embedding(
         _load_state(predictor, path / "predictor.pt", device)
         return encoder, predictor, json.loads((path / "metrics.json").read_text()), path
 
+    def measure_encoder(encoder: ActionEncoder) -> dict[str, float]:
+        return encoder_geometry(
+            encoder.mean_map(), data().windows["action_sequence"].to(device), ACTION_BOUND
+        )
+
     encoder, predictor, encoder_metrics, encoder_dir = build_or_load(
         cache_dir, "encoder", config.encoder_key(), build_encoder, load_encoder
     )
+    encoder_geom = read_geometry(encoder_dir, lambda: measure_encoder(encoder))
+
+    def measure_decoder(decoder: ActionDecoder) -> dict[str, float]:
+        # The nu_d = 0 decoder of the same encoder, trained (once, cached) if need be.
+        plain = config.without_decoder_iso()
+        reference = None
+        if plain is not config:
+            reference = train_or_load_embedding(plain, cache_dir, device).decoder
+        return decoder_geometry(
+            decoder,
+            encoder.mean_map(),
+            data().windows["action_sequence"].to(device),
+            reference=reference,
+            metric_in=decoder_metric(config, decoder),
+        )
 
     def build_decoder(path: Path) -> dict[str, Any]:
         windows = data()
@@ -557,6 +653,8 @@ def train_or_load_embedding(
             decoder, metrics = train_decoder(config, encoder, windows, device)
         metrics["seconds"] = time.perf_counter() - start
         _save(path, config, metrics, decoder=decoder)
+        geometry = measure_decoder(decoder)
+        (path / GEOMETRY).write_text(json.dumps(geometry, indent=2, sort_keys=True))
         return {"action_dim": decoder.action_dim, "embed_dim": decoder.embed_dim}
 
     def load_decoder(path: Path, manifest: dict[str, Any]):
@@ -567,6 +665,7 @@ def train_or_load_embedding(
     decoder, decoder_metrics, decoder_dir = build_or_load(
         cache_dir, "decoder", config.decoder_key(), build_decoder, load_decoder
     )
+    decoder_geom = read_geometry(decoder_dir, lambda: measure_decoder(decoder))
     # The decoder was trained against a frozen encoder; keep the returned one frozen too.
     encoder.requires_grad_(False)
     return TrainedEmbedding(
@@ -577,4 +676,5 @@ def train_or_load_embedding(
         encoder_dir=encoder_dir,
         decoder_dir=decoder_dir,
         metrics={"encoder": encoder_metrics, "decoder": decoder_metrics},
+        geometry={"encoder": encoder_geom, "decoder": decoder_geom},
     )

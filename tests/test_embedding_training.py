@@ -184,15 +184,17 @@ def test_cache_keys_hold_only_the_iso_settings_of_their_stage():
     # ... and the decoder key follows the encoder's and its own iso settings.
     assert iso_dec.decoder_key() != plain.decoder_key()
     assert iso_dec.decoder_key() != iso_both.decoder_key()  # other encoder
-    assert (
-        iso_dec.iso_key("decoder")
-        == iso_both.iso_key("decoder")
-        == {
-            "kind": "iso",
-            "decoder_coeff": 1.0e-4,
-            "sampling": "data",
-        }
-    )
+    plain_key = {"kind": "iso", "decoder_coeff": 1.0e-4, "sampling": "data"}
+    assert iso_dec.iso_key("decoder") == plain_key
+    # iso-enc measures both maps in the raw latent metric (latent_metric=auto).
+    assert iso_both.iso_key("decoder") == {**plain_key, "latent_metric": "raw"}
+    # Settings at their defaults stay out of the keys (artifacts made before they existed
+    # keep theirs); away from them they enter.
+    assert config("iso=iso", "iso.latent_metric=whitened").iso_key("decoder") == plain_key
+    assert config("iso=iso", "iso.reduction=sum").iso_key("decoder") == {
+        **plain_key,
+        "reduction": "sum",
+    }
     assert iso_dec.decoder_key() == config("iso=iso", "iso.encoder_coeff=0.5").decoder_key()
 
 

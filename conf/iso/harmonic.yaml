@@ -1,8 +1,12 @@
 # iso-harmonic (seed eq. 13): Tr M, a smoothness penalty (a constant map minimizes it).
 # target: which map is regularized: decoder (eq. 10), encoder (eq. 8, on the encoder mean) or both.
-# Coefficients are the seed's Table 1 (nu_d, nu_e); sampling: data | mixup | box.
+# Coefficients are the seed's Table 1 (nu_d, nu_e); sampling: data | mixup | box;
+# reduction: mean (the paper's E[.], the seed's code) | sum (x batch size, as DynE's own losses);
+# latent_metric: auto | whitened | raw (the latent space's metric; see README, isometry's scale).
 kind: harmonic
 target: decoder
 decoder_coeff: 1.0e-4
 encoder_coeff: 1.0e-3
 sampling: data
+reduction: mean
+latent_metric: auto

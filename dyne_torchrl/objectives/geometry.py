@@ -279,24 +279,88 @@ def relaxed_distortion(M: Tensor) -> Tensor:
     return _trace_of_square(M).mean() / mean_trace.square().clamp_min(torch.finfo(M.dtype).tiny)
 
 
-def iso_log_distortion(eigenvalues: Tensor) -> Tensor:
+def iso_log_distortion(eigenvalues: Tensor, relative_floor: float = 0.0) -> Tensor:
     """Eq. 12, ``sum_i log^2 lambda_i`` per point, from :func:`pullback_eigenvalues`.
 
-    Eq. 12 is infinite where ``J`` loses rank (``lambda -> 0``). ``log(lambda + eps^2)``, with
-    ``eps`` the dtype's machine epsilon, keeps the value and the gradient finite there; it
-    moves the value by ``O(eps^2 / lambda)`` elsewhere. ``eps^2`` is about the smallest
-    eigenvalue the singular values of a unit-scale ``J`` resolve.
+    Eq. 12 is infinite where ``J`` loses rank (``lambda -> 0``), and its gradient in a singular
+    value ``sigma`` of ``J`` is ``4 log(sigma^2) / sigma``, which blows up near rank deficiency
+    (a rank-1 decoder Jacobian gave a gradient norm of about 1e3 at ``nu = 1e-4``). Each
+    eigenvalue is therefore shifted, ``log(lambda_i + f)``, by a floor
+    ``f = relative_floor * mean_i lambda_i + eps^2`` (the mean detached, ``eps`` the dtype's
+    machine epsilon): the relative part scales with the map itself, so a collapsed direction
+    of a map of any size gets a gradient bounded by about ``2 |log f| / sqrt(f)`` and is still
+    pushed back up; the ``eps^2`` part keeps ``J = 0`` finite and is about the smallest
+    eigenvalue the singular values of a unit-scale ``J`` resolve. A floor moves the value by
+    ``O(f / lambda)`` where ``lambda >> f``. ``relative_floor = 0`` is eq. 12 as written (up to
+    ``eps^2``), the value the diagnostics report; the loss uses
+    :data:`LOG_RELATIVE_FLOOR`.
     """
     floor = torch.finfo(eigenvalues.dtype).eps ** 2
+    if relative_floor:
+        floor = floor + relative_floor * eigenvalues.detach().mean(-1, keepdim=True)
     return torch.log(eigenvalues + floor).square().sum(-1)
 
 
-def condition_number(eigenvalues: Tensor) -> Tensor:
-    """``lambda_max / lambda_min`` per point, floored away from division by zero."""
-    tiny = torch.finfo(eigenvalues.dtype).tiny
-    return eigenvalues.amax(-1) / eigenvalues.amin(-1).clamp_min(tiny)
+#: The relative floor of iso-log's training loss (:func:`iso_log_distortion`): an eigenvalue a
+#: thousand times below the map's mean is treated as that small, no smaller.
+LOG_RELATIVE_FLOOR = 1e-3
+
+
+def condition_number(eigenvalues: Tensor, resolution: float | None = None) -> Tensor:
+    """``lambda_max / lambda_min`` per point, in the eigenvalues' dtype.
+
+    ``lambda_min`` is floored at ``lambda_max * resolution`` (default ``eps^2`` of the dtype),
+    below which the singular values of ``J`` do not resolve it, so a rank-deficient point reads
+    ``1 / resolution`` (about 7e13 for a float32 ``J``) rather than overflowing to inf; ``J =
+    0`` (every eigenvalue 0, no direction at all) reads the same, never 0.
+    """
+    if resolution is None:
+        resolution = torch.finfo(eigenvalues.dtype).eps ** 2
+    largest = eigenvalues.amax(-1)
+    smallest = torch.maximum(eigenvalues.amin(-1), largest * resolution)
+    degenerate = largest <= 0
+    ratio = largest / torch.where(degenerate, torch.ones_like(smallest), smallest)
+    return torch.where(degenerate, torch.full_like(largest, 1 / resolution), ratio)
 
 
 def log_det(eigenvalues: Tensor) -> Tensor:
     """``log det M = sum_i log lambda_i`` per point, floored away from ``log 0``."""
     return eigenvalues.clamp_min(torch.finfo(eigenvalues.dtype).tiny).log().sum(-1)
+
+
+#: The distortions :func:`geometry_summary` reports, by kind (eq. 11, 12, 13).
+SUMMARY_KINDS = ("iso", "log", "harmonic")
+
+
+@torch.no_grad()
+def geometry_summary(
+    J: Tensor, metric_in: Tensor | None = None, metric_out: Tensor | None = None
+) -> dict[str, float]:
+    """How far a map is from an isometry at a sample of points: what a trained map records.
+
+    Returns the means over the points of the iso, iso-log and iso-harmonic distortions (eq.
+    11-13, iso-log without the training floor) and the median and 90th percentile of the
+    condition number ``lambda_max / lambda_min``; the mean of a ratio that a few near-singular
+    points can make huge says little. Computed in float64 from the Jacobians (the eigenvalues
+    of a float32 ``J``, squared singular values, are exact to its precision), while the
+    condition number's floor is the one of ``J``'s own dtype (see :func:`condition_number`).
+
+    Args:
+        J: Jacobians, ``(N, n_out, n_in)``.
+        metric_in, metric_out: as for :func:`pullback_matrix`.
+    """
+    dtype = J.dtype
+    J = J.double()
+    metric_in = None if metric_in is None else metric_in.double()
+    metric_out = None if metric_out is None else metric_out.double()
+    M = pullback_matrix(J, metric_in, metric_out)
+    eigenvalues = pullback_eigenvalues(J, metric_in, metric_out)
+    cond = condition_number(eigenvalues, resolution=torch.finfo(dtype).eps ** 2)
+    quantiles = torch.quantile(cond, torch.tensor([0.5, 0.9], dtype=cond.dtype))
+    return {
+        "iso": float(iso_distortion(M).mean()),
+        "log": float(iso_log_distortion(eigenvalues).mean()),
+        "harmonic": float(iso_harmonic_distortion(M).mean()),
+        "cond_median": float(quantiles[0]),
+        "cond_p90": float(quantiles[1]),
+    }

@@ -14,6 +14,7 @@ from torch import Tensor, nn
 from torchrl.objectives.common import LossModule
 
 from dyne_torchrl.objectives.geometry import (
+    LOG_RELATIVE_FLOOR,
     condition_number,
     iso_distortion,
     iso_harmonic_distortion,
@@ -31,6 +32,7 @@ Metric = Tensor | Callable[[Tensor], Tensor] | None
 
 KINDS = ("iso", "log", "harmonic", "relaxed")
 SAMPLINGS = ("data", "mixup", "box")
+REDUCTIONS = ("mean", "sum")
 
 # Batch values of the kinds computed from M; "log" goes through the eigenvalues.
 _BATCH_DISTORTIONS: dict[str, Callable[[Tensor], Tensor]] = {
@@ -57,11 +59,19 @@ class IsometricLoss(LossModule):
     - ``"relaxed"``: IRVAE's scale-invariant ``E[Tr M^2] / E[Tr M]^2`` over the batch.
 
     ``loss_iso`` is ``coeff`` times the batch mean of the per-point distortion (the batch
-    value for ``"relaxed"``). The other entries are unweighted and detached, to show whether
-    the geometry changed: ``distortion`` (the chosen kind's), ``iso_distortion`` (eq. 11 for
-    every kind, so runs can be compared), the mean ``condition_number``
-    ``lambda_max / lambda_min`` and ``logdet_std``, the spread of ``log det M`` over the
-    points (Nazari et al., ICML 2023, penalize its variance).
+    value for ``"relaxed"``) with ``reduction="mean"``, the paper's ``E[.]`` and the seed's code;
+    ``reduction="sum"`` multiplies it by the batch size ``N``, the reduction of DynE's own losses
+    (eq. 1-2 and the decoder's norm term are sums over the batch). ``coeff`` under ``"sum"`` is
+    thus worth ``N`` times ``coeff`` under ``"mean"``: the seed's ``nu_d = 1e-4`` (mean) equals
+    ``nu_d = 7.8e-7`` (sum) at batch 128. Against the decoder's norm term (``eta = 1e-4`` times a
+    sum over the batch and the k steps), each point's distortion under ``"mean"`` with
+    ``nu_d = eta`` weighs ``N`` times less than each of its steps' norms.
+
+    The other entries are unweighted and detached, to show whether the geometry changed:
+    ``distortion`` (the chosen kind's), ``iso_distortion`` (eq. 11 for every kind, so runs can
+    be compared), the mean ``condition_number`` ``lambda_max / lambda_min`` and
+    ``logdet_std``, the spread of ``log det M`` over the points (Nazari et al., ICML 2023,
+    penalize its variance).
 
     Points are data: no gradient flows into them, only into the map's parameters. The loss
     reads the point entry and, unless ``write_output`` is set, writes nothing into the input
@@ -86,6 +96,7 @@ class IsometricLoss(LossModule):
             to ``(N, dim X, dim X)``.
         metric_out: ``H`` on flat Y, likewise; a callable receives the flat outputs
             ``f(x)``, ``(N, dim Y)``, as ``H(f(x))`` in eq. 11-13.
+        reduction: ``"mean"`` (default) or ``"sum"`` over the batch, see above.
         sampling: where the loss is evaluated. ``"data"``: the batch's points; ``"mixup"``:
             ``a x + (1 - a) x_perm`` with ``x_perm`` a permutation of the batch and
             ``a ~ U[mixup_range]`` per point (as in IRVAE); ``"box"``: as many points,
@@ -94,6 +105,9 @@ class IsometricLoss(LossModule):
     Keyword Args:
         bound: half-width of the box for ``sampling="box"``, a float or a tensor that
             broadcasts to flat X.
+        log_floor: the relative floor of iso-log's eigenvalues
+            (:func:`~dyne_torchrl.objectives.geometry.iso_log_distortion`), which bounds its
+            gradient near rank deficiency. Defaults to ``LOG_RELATIVE_FLOOR`` (1e-3).
         mixup_range: the interval ``a`` is drawn from. Defaults to ``(-0.2, 1.2)``.
         in_event_dims: how many trailing dimensions of the point entry make one point.
             Defaults to all the dimensions after the tensordict's batch dimensions.
@@ -153,6 +167,8 @@ class IsometricLoss(LossModule):
         metric_out: Metric = None,
         sampling: Literal["data", "mixup", "box"] = "data",
         *,
+        reduction: Literal["mean", "sum"] = "mean",
+        log_floor: float = LOG_RELATIVE_FLOOR,
         bound: float | Tensor | None = None,
         mixup_range: tuple[float, float] = (-0.2, 1.2),
         in_event_dims: int | None = None,
@@ -163,6 +179,8 @@ class IsometricLoss(LossModule):
             raise ValueError(f"Unknown isometric loss kind {kind!r}; valid kinds are {KINDS}.")
         if sampling not in SAMPLINGS:
             raise ValueError(f"Unknown sampling {sampling!r}; valid samplings are {SAMPLINGS}.")
+        if reduction not in REDUCTIONS:
+            raise ValueError(f"Unknown reduction {reduction!r}; valid reductions are {REDUCTIONS}.")
         if sampling == "box" and bound is None:
             raise ValueError("sampling='box' needs the box half-width `bound`.")
         if write_output and sampling != "data":
@@ -186,6 +204,8 @@ class IsometricLoss(LossModule):
         self.convert_to_functional(map_module, "map_module")
         self.kind = kind
         self.sampling = sampling
+        self.reduction = reduction
+        self.log_floor = log_floor
         self.mixup_range = mixup_range
         self.in_event_dims = in_event_dims
         self.write_output = write_output
@@ -249,7 +269,7 @@ class IsometricLoss(LossModule):
         M = pullback_matrix(J, G, H)
         if self.kind == "log":
             eigenvalues = pullback_eigenvalues(J, G, H)
-            value = iso_log_distortion(eigenvalues).mean()
+            value = iso_log_distortion(eigenvalues, self.log_floor).mean()
         else:
             value = _BATCH_DISTORTIONS[self.kind](M)
             with torch.no_grad():
@@ -261,7 +281,8 @@ class IsometricLoss(LossModule):
                 "condition_number": condition_number(eigenvalues).mean(),
                 "logdet_std": log_det(eigenvalues).std(correction=0),
             }
-        return TensorDict({"loss_iso": self.coeff * value, **diagnostics}, batch_size=[])
+        scale = len(x) if self.reduction == "sum" else 1
+        return TensorDict({"loss_iso": self.coeff * scale * value, **diagnostics}, batch_size=[])
 
     def _points(self, tensordict: TensorDictBase) -> tuple[Tensor, torch.Size, torch.Size]:
         """Flat points ``(N, dim X)`` where the loss is evaluated, the batch and point shapes."""

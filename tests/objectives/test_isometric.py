@@ -13,6 +13,7 @@ from torchrl.data import Bounded
 from torchrl.modules import MLP, Actor, ValueOperator
 from torchrl.objectives import SoftUpdate, TD3Loss
 
+from dyne_torchrl.objectives.geometry import LOG_RELATIVE_FLOOR
 from dyne_torchrl.objectives.isometric import IsometricLoss
 
 F64 = torch.float64
@@ -82,7 +83,8 @@ def test_scaled_isometry_closed_forms(fast_path, n_in, n_out, scale):
     data = TensorDict({"x": torch.randn(BATCH, n_in, dtype=F64)}, [BATCH])
     expected = {
         "iso": n * (scale**2 - 1) ** 2,
-        "log": n * math.log(scale**2) ** 2,
+        # Every eigenvalue is scale^2; the training floor shifts each by 1e-3 times their mean.
+        "log": n * math.log(scale**2 * (1 + LOG_RELATIVE_FLOOR)) ** 2,
         "harmonic": n * scale**2,
         "relaxed": 1 / n,
     }

@@ -1,0 +1,191 @@
+"""The ν sweep of the geometry: how strongly must the regularizer weigh to change the maps?
+
+For each isometric kind and weight ``nu`` (of the map ``iso.target`` names), the embedding is
+trained or reused from the cache and its recorded geometry
+(:mod:`dyne_torchrl.embedding_geometry`) becomes one row, beside the ``nu = 0`` row of the same
+encoder and seed. :func:`acting_nu` names, per kind, the smallest ``nu`` at which the map's own
+distortion is at most half its ``nu = 0`` value while the latent error stays acceptable.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from collections.abc import Iterable, Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from dyne_torchrl.embedding_training import EmbeddingConfig, train_or_load_embedding
+
+#: The map whose ``nu`` a sweep varies, by ``iso.target`` (iso-enc, ``both``, varies ``nu_e``
+#: and keeps the config's ``nu_d``).
+SWEPT_MAP = {"decoder": "decoder", "encoder": "encoder", "both": "encoder"}
+#: The columns of a row, after kind, target, nu and seed.
+COLUMNS = (
+    "data/iso",
+    "data/log",
+    "data/harmonic",
+    "box/iso",
+    "box/log",
+    "data/cond_median",
+    "data/cond_p90",
+    "latent_error",
+    "action_norm",
+    "delta_action_mean",
+    "delta_action_max",
+    "prediction_mse",
+)
+
+
+def sweep_configs(
+    base: EmbeddingConfig, kinds: Sequence[str], coeffs: Sequence[float], target: str
+) -> Iterable[tuple[str | None, float, EmbeddingConfig]]:
+    """``(kind, nu, config)``: the ``nu = 0`` config first, then every kind at every ``nu``."""
+    if target not in SWEPT_MAP:
+        raise ValueError(f"iso.target must be one of {sorted(SWEPT_MAP)}, got {target!r}.")
+    iso = dict(base.iso or {})
+    if not iso:
+        raise ValueError("The sweep needs an iso group to vary: pass iso=iso (or log, harmonic).")
+    if any(nu < 0 or not math.isfinite(nu) for nu in coeffs):
+        raise ValueError(f"Every nu must be finite and >= 0, got {list(coeffs)}.")
+    swept = f"{SWEPT_MAP[target]}_coeff"
+    # nu = 0 on the swept map: iso-enc keeps its decoder term (only nu_e is swept).
+    zero = None if target != "both" else {**iso, "kind": kinds[0], "target": "decoder"}
+    yield None, 0.0, replace(base, iso=zero)
+    for kind in kinds:
+        for nu in coeffs:
+            yield kind, nu, replace(base, iso={**iso, "kind": kind, "target": target, swept: nu})
+
+
+def geometry_rows(
+    base: EmbeddingConfig,
+    kinds: Sequence[str],
+    coeffs: Sequence[float],
+    target: str,
+    cache_dir: str | os.PathLike,
+    device: str | torch.device = "cpu",
+) -> list[dict[str, Any]]:
+    """One row per config of :func:`sweep_configs`: the geometry of the swept map."""
+    rows = []
+    for kind, nu, config in sweep_configs(base, kinds, coeffs, target):
+        embedding = train_or_load_embedding(config, cache_dir, device)
+        stage = SWEPT_MAP[target]
+        figures = dict(embedding.geometry[stage])
+        if stage == "encoder":
+            # The encoder's cost is its prediction error (eq. 1), its decoder's the rest.
+            decoder = embedding.geometry["decoder"]
+            figures.update({key: decoder[key] for key in ("latent_error", "action_norm")})
+        figures["prediction_mse"] = embedding.metrics["encoder"].get("prediction_mse", math.nan)
+        rows.append(
+            {
+                "kind": kind or "none",
+                "target": target,
+                "nu": nu,
+                "seed": config.seed,
+                **{column: figures.get(column, math.nan) for column in COLUMNS},
+            }
+        )
+    return rows
+
+
+def acting_nu(
+    rows: Sequence[dict[str, Any]], max_latent_error: float = 0.1
+) -> dict[str, float | None]:
+    """Per kind, the smallest ``nu`` whose own data distortion (iso for ``iso``, ...) is at most
+    half the ``nu = 0`` row's with a latent error at most ``max_latent_error`` (in whitened
+    latent units; None when no ``nu`` qualifies). Means over seeds."""
+    means = _means(rows)
+    zero = means[("none", 0.0)]
+    chosen: dict[str, float | None] = {}
+    for kind in dict.fromkeys(row["kind"] for row in rows if row["kind"] != "none"):
+        measure = f"data/{'iso' if kind == 'relaxed' else kind}"
+        chosen[kind] = next(
+            (
+                nu
+                for (k, nu), row in sorted(means.items(), key=lambda item: item[0][1])
+                if k == kind
+                and row[measure] <= 0.5 * zero[measure]
+                and row["latent_error"] <= max_latent_error
+            ),
+            None,
+        )
+    return chosen
+
+
+def _means(rows: Sequence[dict[str, Any]]) -> dict[tuple[str, float], dict[str, float]]:
+    groups: dict[tuple[str, float], list[dict[str, Any]]] = {}
+    for row in rows:
+        groups.setdefault((row["kind"], row["nu"]), []).append(row)
+    return {
+        key: {column: sum(row[column] for row in group) / len(group) for column in COLUMNS}
+        for key, group in groups.items()
+    }
+
+
+def markdown_table(rows: Sequence[dict[str, Any]]) -> str:
+    """The rows as a markdown table (one line per kind, nu and seed)."""
+    header = ["kind", "target", "nu", "seed", *COLUMNS]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for row in rows:
+        cells = [row["kind"], row["target"], f"{row['nu']:g}", str(row["seed"])]
+        cells += [_number(row[column]) for column in COLUMNS]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _number(value: float) -> str:
+    if isinstance(value, float) and math.isnan(value):
+        return "-"
+    return f"{value:.4g}"
+
+
+def write_rows(rows: Sequence[dict[str, Any]], path: Path) -> None:
+    """The rows as CSV, written atomically."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=["kind", "target", "nu", "seed", *COLUMNS])
+        writer.writeheader()
+        writer.writerows(rows)
+    os.replace(tmp, path)
+
+
+def plot_rows(rows: Sequence[dict[str, Any]], path: Path) -> None:
+    """Distortion (each kind's own, on data) and latent error against nu, log-log, per kind."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    means = _means(rows)
+    zero = means[("none", 0.0)]
+    kinds = list(dict.fromkeys(row["kind"] for row in rows if row["kind"] != "none"))
+    figure, axes = plt.subplots(1, 3, figsize=(14, 4))
+    for kind in kinds:
+        points = sorted((nu, row) for (k, nu), row in means.items() if k == kind)
+        nus = [nu for nu, _ in points]
+        measure = f"data/{'iso' if kind == 'relaxed' else kind}"
+        axes[0].plot(nus, [row[measure] / zero[measure] for _, row in points], "o-", label=kind)
+        axes[1].plot(nus, [row["latent_error"] for _, row in points], "o-", label=kind)
+        axes[2].plot(nus, [row["delta_action_mean"] for _, row in points], "o-", label=kind)
+    axes[0].axhline(0.5, color="grey", linestyle=":", label="half of nu = 0")
+    axes[1].axhline(zero["latent_error"], color="grey", linestyle=":", label="nu = 0")
+    titles = (
+        "own distortion / its nu = 0 value (data)",
+        "latent error |w_hat - w|",
+        "mean |a - a(nu=0)| over the latent box",
+    )
+    for axis, title in zip(axes, titles, strict=True):
+        axis.set_xscale("log")
+        axis.set_yscale("log")
+        axis.set_xlabel("nu")
+        axis.set_title(title, fontsize=10)
+        axis.legend(fontsize=8)
+    figure.tight_layout()
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    figure.savefig(tmp, dpi=110)
+    plt.close(figure)
+    os.replace(tmp, path)
