@@ -6,6 +6,7 @@ defaults:
   - obs: state        # obs=pixels with embedding=pixels: SA-DynE (the state embedding ignores obs)
   - iso: none
   - embedding: default
+  - logger: csv      # the geometry goes to it under embedding/ (wandb: a dashboard)
   - _self_
 
 seed: 0

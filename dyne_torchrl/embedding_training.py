@@ -277,6 +277,15 @@ class TrainedEmbedding:
     geometry: dict[str, dict[str, float]] = field(default_factory=dict)
 
 
+def embedding_figures(geometry: Mapping[str, Mapping[str, float]]) -> dict[str, float]:
+    """A :attr:`TrainedEmbedding.geometry` as flat logger metrics ``embedding/<stage>/<name>``."""
+    return {
+        f"embedding/{stage}/{name}": value
+        for stage, figures in geometry.items()
+        for name, value in figures.items()
+    }
+
+
 def forked_rng(device: torch.device):
     # Training seeds the global RNG; forking it keeps the caller's random stream the same
     # whether the embedding was trained or read from the cache.

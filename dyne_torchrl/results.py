@@ -76,8 +76,45 @@ class Curve:
     seeds: np.ndarray
 
 
-def variant_name(agent: str, iso_kind: str | None, iso_target: str = "decoder") -> str:
-    """The seed's name of a variant: TD3, DynE-TD3, iso-TD3, iso-log-enc-TD3, ..."""
+#: The seed's Table 1 weights: a variant at other weights says which in its name.
+PAPER_COEFFS = {"decoder": 1e-4, "encoder": 1e-3}
+
+
+def variant_name(
+    agent: str,
+    iso_kind: str | None,
+    iso_target: str = "decoder",
+    coeffs: dict[str, float] | None = None,
+    reduction: str = "mean",
+) -> str:
+    """The seed's name of a variant: TD3, DynE-TD3, iso-TD3, iso-log-enc-TD3, ...
+
+    A regularized variant away from the paper's weights (``coeffs``: ``{"decoder": nu_d,
+    "encoder": nu_e}``, Table 1: 1e-4 and 1e-3) or with ``iso.reduction=sum`` carries them:
+    ``iso-TD3 (ν_d=0.01)``, so that runs at the paper's and at other weights never mix.
+    """
+    name = _base_variant_name(agent, iso_kind, iso_target)
+    if iso_kind is None or agent == "td3":
+        return name
+    maps = {"decoder": ("decoder",), "both": ("encoder", "decoder"), "encoder": ("encoder",)}
+    notes = [
+        f"ν_{stage[0]}={value:g}"
+        for stage, value in (coeffs or {}).items()
+        if stage in maps[iso_target] and value != PAPER_COEFFS[stage]
+    ]
+    if reduction != "mean":
+        notes.append(f"{reduction} over the batch")
+    return f"{name} ({', '.join(notes)})" if notes else name
+
+
+def variant_sort_key(variant: str) -> tuple[int, str]:
+    """Table and legend order: the seed's variants in ``VARIANTS`` order, each kind's weights
+    after its paper-weight run."""
+    base = variant.split(" (")[0]
+    return (VARIANTS.index(base) if base in VARIANTS else len(VARIANTS), variant)
+
+
+def _base_variant_name(agent: str, iso_kind: str | None, iso_target: str) -> str:
     if agent == "td3":
         return "TD3"  # raw actions: the iso group does not apply
     if agent != "dyne_td3":
@@ -125,7 +162,18 @@ def read_run(eval_file: Path) -> Run:
         raise ResultsError(
             f"{config_file} has no env.name, agent.name or seed: it is not a dyne_td3.py run."
         )
-    variant = variant_name(agent, get("iso.kind"), get("iso.target", "decoder"))
+    coeffs = {
+        stage: float(value)
+        for stage in ("decoder", "encoder")
+        if (value := get(f"iso.{stage}_coeff")) is not None
+    }
+    variant = variant_name(
+        agent,
+        get("iso.kind"),
+        get("iso.target", "decoder"),
+        coeffs,
+        get("iso.reduction", "mean"),
+    )
     try:
         history = np.array(read_eval_log(run_dir), dtype=float).reshape(-1, 2)
     except (KeyError, TypeError, ValueError, csv.Error) as err:
@@ -203,7 +251,7 @@ def learning_curves(runs: Sequence[Run], confidence: float = 0.95, seed: int = 0
         groups[run.env, run.variant].append(run)
     curves = []
     for (env, variant), members in sorted(
-        groups.items(), key=lambda item: (env_order(item[0][0]), VARIANTS.index(item[0][1]))
+        groups.items(), key=lambda item: (env_order(item[0][0]), variant_sort_key(item[0][1]))
     ):
         steps = np.unique(np.concatenate([run.steps for run in members]))
         values = np.full((len(members), len(steps)), np.nan)
@@ -225,7 +273,8 @@ def plot_curves(curves: Sequence[Curve], path: str | os.PathLike, confidence: fl
     axes = figure.subplots(1, len(envs), squeeze=False)[0]
     # tab20 alternates dark and light shades of a hue: dark ones first keeps neighbours apart.
     palette = colormaps["tab20"].colors
-    colors = dict(zip(VARIANTS, palette[0::2] + palette[1::2], strict=False))
+    names = sorted({curve.variant for curve in curves}, key=variant_sort_key)
+    colors = dict(zip(names, palette[0::2] + palette[1::2], strict=False))
     for ax, env in zip(axes, envs, strict=True):
         for curve in (c for c in curves if c.env == env):
             color = colors.get(curve.variant)
@@ -233,7 +282,13 @@ def plot_curves(curves: Sequence[Curve], path: str | os.PathLike, confidence: fl
             ax.fill_between(curve.steps, curve.low, curve.high, color=color, alpha=0.2, lw=0)
         ax.set(title=env_title(env), xlabel="environment steps", ylabel="evaluation return")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize="small", title=f"mean, {confidence:.0%} CI over seeds")
+        seeds = sorted({int(c.seeds.max()) for c in curves if c.env == env})
+        # A percentile bootstrap of a mean over n seeds: with n = 3 it is about [min, max].
+        ax.legend(
+            fontsize="small",
+            title=f"mean, {confidence:.0%} percentile bootstrap over n = "
+            f"{'/'.join(map(str, seeds))} seeds",
+        )
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(path, dpi=120)
@@ -241,23 +296,24 @@ def plot_curves(curves: Sequence[Curve], path: str | os.PathLike, confidence: fl
 
 
 def value_at(curve: Curve, step: int) -> tuple[int, float, float, int] | None:
-    """``(evaluated step, mean, CI half-width, seeds)`` at the last evaluation at or before
+    """``(evaluated step, mean, low, high, seeds)`` at the last evaluation at or before
     ``step``, or None if the curve starts later."""
     j = int(np.searchsorted(curve.steps, step, side="right")) - 1
     if j < 0:
         return None
-    half = (curve.high[j] - curve.low[j]) / 2
-    return int(curve.steps[j]), float(curve.mean[j]), float(half), int(curve.seeds[j])
+    low, high = float(curve.low[j]), float(curve.high[j])
+    return int(curve.steps[j]), float(curve.mean[j]), low, high, int(curve.seeds[j])
 
 
 def markdown_table(
     curves: Sequence[Curve], steps: Sequence[int] = DEFAULT_STEPS, confidence: float = 0.95
 ) -> str:
-    """A markdown table per environment: mean ± CI half-width (and seeds) at each step."""
+    """A markdown table per environment: mean [bootstrap interval] (and seeds) at each step."""
     lines = [
-        f"Mean evaluation return over seeds ± half the width of its {confidence:.0%} bootstrap "
-        "confidence interval, n = seeds, at the last evaluation at or before each step "
-        "(named when it is not that step)."
+        f"Mean evaluation return over seeds [its {confidence:.0%} percentile-bootstrap interval "
+        "over seeds], n = seeds, at the last evaluation at or before each step (named when it "
+        "is not that step). With n = 3 the interval is about [min, max] of the seeds: it shows "
+        "their spread, not a confidence in the mean."
     ]
     for env in dict.fromkeys(curve.env for curve in curves):
         lines += ["", f"### {env_title(env)}", ""]
@@ -270,9 +326,9 @@ def markdown_table(
                 if found is None:
                     cells.append("-")
                     continue
-                at, mean, half, seeds = found
+                at, mean, low, high, seeds = found
                 where = "" if at == step else f", at {at}"
-                cells.append(f"{mean:.1f} ± {half:.1f} (n={seeds}{where})")
+                cells.append(f"{mean:.1f} [{low:.1f}, {high:.1f}] (n={seeds}{where})")
             lines.append(f"| {curve.variant} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -282,13 +338,25 @@ def summarize(
     out_dir: str | os.PathLike,
     steps: Sequence[int] = DEFAULT_STEPS,
     name: str = "curves",
+    baseline: str = "DynE-TD3",
+    reps: int | None = None,
 ) -> tuple[Path, Path]:
-    """Plot the runs under ``sweep_dirs`` to ``<out_dir>/<name>.png`` and tabulate them in
-    ``<out_dir>/<name>.md`` (which shows the plot too); return both paths."""
+    """Plot the runs under ``sweep_dirs`` to ``<out_dir>/<name>.png``, their performance
+    profiles to ``<name>-profiles.png``, and tabulate them in ``<out_dir>/<name>.md`` (the
+    curves at ``steps``, then rliable's aggregate statistics against ``baseline``, see
+    :mod:`dyne_torchrl.statistics`, ``reps`` bootstrap resamples, default its ``REPS``);
+    return the curves' PNG and the table's path."""
+    from dyne_torchrl.statistics import REPS, plot_performance_profiles, statistics_table
+
+    reps = REPS if reps is None else reps
     runs = find_runs(sweep_dirs)
     curves = learning_curves(runs)
     png = plot_curves(curves, Path(out_dir) / f"{name}.png")
+    profiles = plot_performance_profiles(runs, Path(out_dir) / f"{name}-profiles.png", reps)
     table = Path(out_dir) / f"{name}.md"
     header = f"![learning curves]({png.name})\n\n{len(runs)} runs.\n\n"
-    table.write_text(header + markdown_table(curves, steps))
+    stats = f"\n## Aggregate statistics\n\n![performance profiles]({profiles.name})\n\n"
+    table.write_text(
+        header + markdown_table(curves, steps) + stats + statistics_table(runs, baseline)
+    )
     return png, table

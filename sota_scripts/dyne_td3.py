@@ -39,7 +39,11 @@ from dyne_torchrl.builders import (
     resolve_device,
 )
 from dyne_torchrl.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint
-from dyne_torchrl.embedding_training import EmbeddingConfig, train_or_load_embedding
+from dyne_torchrl.embedding_training import (
+    EmbeddingConfig,
+    embedding_figures,
+    train_or_load_embedding,
+)
 from dyne_torchrl.pixel_embedding import PixelEmbeddingConfig, train_or_load_pixel_embedding
 from dyne_torchrl.training import (
     PhaseTimer,
@@ -80,6 +84,7 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
     # (S-DynE-TD3, SA-DynE-TD3), and its decoder (SA-DynE-TD3). pixel_td3 needs none.
     start = time.perf_counter()
     decoder = state_encoder = None
+    geometry: dict[str, float] = {}
     if cfg.obs.name == "pixels" and agent_name != "pixel_td3":
         embedding = train_or_load_pixel_embedding(
             PixelEmbeddingConfig.from_hydra(cfg), cfg.cache_dir, device, run_dir / "renders"
@@ -91,6 +96,7 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
     elif agent_name == "dyne_td3":
         embedding = train_or_load_embedding(EmbeddingConfig.from_hydra(cfg), cfg.cache_dir, device)
         decoder = frozen(embedding.decoder)
+        geometry = embedding_figures(embedding.geometry)
     timings["time/embedding_s"] = time.perf_counter() - start
 
     train_env = make_rl_env(cfg, decoder, seed=cfg.seed, state_encoder=state_encoder)
@@ -108,6 +114,7 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
     critic_optimizer, actor_optimizer = make_optimizers(cfg, agent.loss)
     update, sample = make_update_step(cfg, agent, replay_buffer, critic_optimizer, actor_optimizer)
     logger = make_logger(cfg, run_dir, f"{cfg.env.name}-{agent_name}-seed{cfg.seed}")
+    log_metrics(logger, geometry, 0)  # beside the returns on a dashboard
 
     steps, updates, history = 0, 0, []
     state = load_checkpoint(run_dir, replay_buffer, device) if cfg.resume else None

@@ -6,8 +6,10 @@
 Every run under the sweep directories (a directory with ``eval.csv`` and ``.hydra/config.yaml``)
 counts once; runs are grouped by environment and variant (TD3, DynE-TD3, iso-TD3, iso-log-TD3,
 iso-harmonic-TD3, relaxed-TD3, and ``-enc`` for ``iso.target=both``). Writes ``<name>.png`` (mean
-and 95% bootstrap CI over seeds, one panel per environment) and ``<name>.md`` (the table at
-``--steps``) into ``--out`` (default: the first sweep directory), and prints the table.
+and 95% percentile bootstrap over seeds, one panel per environment) and ``<name>.md`` (the table at
+``--steps``, then rliable's IQM, mean and P(X > ``--baseline``) of each variant's score, its mean
+return over the run; see :mod:`dyne_torchrl.statistics`) and ``<name>-profiles.png`` (performance
+profiles) into ``--out`` (default: the first sweep directory), and prints the table.
 """
 
 from __future__ import annotations
@@ -36,10 +38,21 @@ def main(argv: list[str] | None = None) -> None:
         help="table steps, comma-separated (default: %(default)s)",
     )
     parser.add_argument("--name", default="curves", help="file name of the PNG and the table")
+    parser.add_argument(
+        "--baseline", default="DynE-TD3", help="variant the others are compared with"
+    )
+    parser.add_argument(
+        "--reps", type=int, default=2000, help="bootstrap resamples (default: %(default)s)"
+    )
     args = parser.parse_args(argv)
     try:
         png, table = summarize(
-            args.sweep_dirs, args.out or args.sweep_dirs[0], args.steps, args.name
+            args.sweep_dirs,
+            args.out or args.sweep_dirs[0],
+            args.steps,
+            args.name,
+            baseline=args.baseline,
+            reps=args.reps,
         )
     except ResultsError as err:
         raise SystemExit(f"error: {err}") from err

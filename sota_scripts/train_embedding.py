@@ -9,14 +9,20 @@ python sota_scripts/train_embedding.py obs=pixels embedding=pixels
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 
 import hydra
+from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from dyne_torchrl.builders import check_observation
-from dyne_torchrl.embedding_training import EmbeddingConfig, train_or_load_embedding
+from dyne_torchrl.embedding_training import (
+    EmbeddingConfig,
+    embedding_figures,
+    train_or_load_embedding,
+)
 from dyne_torchrl.pixel_embedding import PixelEmbeddingConfig, train_or_load_pixel_embedding
-from dyne_torchrl.training import configure_torch
+from dyne_torchrl.training import configure_torch, log_metrics, make_logger
 
 logger = logging.getLogger(__name__)
 
@@ -46,6 +52,12 @@ def main(cfg: DictConfig) -> None:
         )
         for stage, metrics in embedding.metrics.items():
             _log_metrics(stage, metrics)
+        for stage, geometry in embedding.geometry.items():
+            _log_metrics(f"{stage} geometry", geometry)
+        run_dir = Path(HydraConfig.get().runtime.output_dir)
+        log_metrics(
+            make_logger(cfg, run_dir, "embedding"), embedding_figures(embedding.geometry), 0
+        )
         logger.info("encoder: %s", embedding.encoder_dir)
     logger.info(
         "decoder: %s (max_embedding=%.4f)", embedding.decoder_dir, embedding.decoder.max_embedding

@@ -143,17 +143,19 @@ def test_markdown_table_holds_the_means_at_the_last_evaluation_not_beyond(sweep)
     td3_1000 = np.mean([r[1] for r in td3.values()])
     td3_2000 = np.mean([r[2] for r in td3.values()])
     dyne_3000 = np.mean([dyne[0][3], dyne[1][3]])
-    assert f"| {td3_1000:.1f} ± " in rows["TD3"] and "(n=3) |" in rows["TD3"]
-    assert f"| {td3_2000:.1f} ± " in rows["TD3"] and "(n=3, at 2000) |" in rows["TD3"]
-    assert rows["DynE-TD3"].endswith(f"| {dyne_3000:.1f} ± 1.0 (n=2) |")
+    assert f"| {td3_1000:.1f} [" in rows["TD3"] and "(n=3) |" in rows["TD3"]
+    assert f"| {td3_2000:.1f} [" in rows["TD3"] and "(n=3, at 2000) |" in rows["TD3"]
+    # Two seeds: the percentile bootstrap of their mean spans exactly [min, max].
+    low, high = sorted([dyne[0][3], dyne[1][3]])
+    assert rows["DynE-TD3"].endswith(f"| {dyne_3000:.1f} [{low:.1f}, {high:.1f}] (n=2) |")
     # ReacherTurn was evaluated up to 1000 steps: later columns say so.
-    assert rows["iso-TD3"].endswith("| -150.0 ± 0.0 (n=1, at 1000) |")
+    assert rows["iso-TD3"].endswith("| -150.0 [-150.0, -150.0] (n=1, at 1000) |")
     assert table.index("### ReacherVertical-v2") < table.index("### ReacherTurn-v2")
 
 
 def test_summarize_writes_the_plot_and_the_table(sweep):
     root, _, _ = sweep
-    png, table = summarize([root], root / "out", name="fig")
+    png, table = summarize([root], root / "out", name="fig", reps=200)
     assert png == root / "out" / "fig.png" and png.stat().st_size > 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert table.read_text().startswith("![learning curves](fig.png)")
@@ -211,7 +213,9 @@ def _plot_script():
 
 def test_plot_script(sweep, capsys):
     root, _, _ = sweep
-    _plot_script().main([str(root / "a"), str(root / "b"), "--out", str(root), "--steps", "1e3"])
+    _plot_script().main(
+        [str(root / "a"), str(root / "b"), "--out", str(root), "--steps", "1e3", "--reps", "200"]
+    )
     printed = capsys.readouterr().out
     assert "| variant | step 1000 |" in printed and "DynE-TD3" in printed
     assert (root / "curves.png").stat().st_size > 0 and (root / "curves.md").exists()

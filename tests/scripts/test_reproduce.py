@@ -172,7 +172,7 @@ def test_runs_the_multiruns_then_plots(tmp_path, capsys):
         assert cwd == ROOT and env["OMP_NUM_THREADS"] == "1"
     table = (tmp_path / "figure5.md").read_text()
     for variant in ("TD3", "DynE-TD3", "iso-TD3", "iso-enc-TD3"):
-        assert f"| {variant} | -20.5 ± 0.5 (n=2) |" in table  # seeds' -20 and -21 at step 1000
+        assert f"| {variant} | -20.5 [-21.0, -20.0] (n=2) |" in table  # seeds' -20, -21 at 1000
     assert (tmp_path / "figure5.png").stat().st_size > 0
     assert table in capsys.readouterr().out
 
