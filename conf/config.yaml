@@ -2,6 +2,7 @@
 #   python sota_scripts/dyne_td3.py env=reacher_turn iso=harmonic
 #   python sota_scripts/dyne_td3.py -m seed=0,1,2 iso=none,iso,log,harmonic
 defaults:
+  - base_config  # the typed schema (dyne_torchrl.config)
   - env: reacher_vertical
   - obs: state
   - agent: dyne_td3
@@ -28,3 +29,6 @@ hydra:
     subdir: ${env.name}/${obs.name}/${hydra:runtime.choices.agent}/iso-${hydra:runtime.choices.iso}_${iso.target}/seed${seed}
   job:
     chdir: false
+  callbacks:
+    check_config:  # refuses bad values before the run directory is made
+      _target_: dyne_torchrl.config.CheckConfig

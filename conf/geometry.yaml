@@ -3,6 +3,7 @@
 #   python sota_scripts/geometry.py iso.target=encoder coeffs=[1e-3,1e-2,1e-1,1]
 #   python sota_scripts/geometry.py seeds=[0,1] out=docs/geometry
 defaults:
+  - base_geometry_job  # the typed schema (dyne_torchrl.config)
   - env: reacher_vertical
   - iso: iso          # the settings every row shares (target, sampling, reduction, ...)
   - embedding: default
@@ -22,3 +23,6 @@ hydra:
     dir: outputs/geometry/${now:%Y-%m-%d_%H-%M-%S}
   job:
     chdir: false
+  callbacks:
+    check_config:  # refuses bad values before the run directory is made
+      _target_: dyne_torchrl.config.CheckConfig

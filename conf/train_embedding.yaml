@@ -2,6 +2,7 @@
 #   python sota_scripts/train_embedding.py env=reacher_turn iso=iso
 #   python sota_scripts/train_embedding.py obs=pixels embedding=pixels
 defaults:
+  - base_embedding_job  # the typed schema (dyne_torchrl.config)
   - env: reacher_vertical
   - obs: state        # obs=pixels with embedding=pixels: SA-DynE (the state embedding ignores obs)
   - iso: none

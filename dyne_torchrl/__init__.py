@@ -6,3 +6,9 @@ Importing the package selects MuJoCo's OpenGL backend (via ``dyne_envs``) before
 import dyne_envs  # noqa: F401  (first: chooses MUJOCO_GL before mujoco/dm_control are imported)
 
 __version__ = "0.1.0"
+
+from dyne_torchrl.config import register_configs
+
+# The YAML groups of conf/ list their typed schema first in their defaults: it must be stored
+# before Hydra composes any of them.
+register_configs()

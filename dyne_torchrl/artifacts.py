@@ -10,6 +10,9 @@ holds a ``manifest.json`` (kind and key, written last) next to the artifact's ow
   artifact (e.g. the jobs of a Hydra multirun), and the later ones reuse the first one's result.
 - Reuse is checked: the manifest of an existing artifact must match the expected key, and a
   failure to read it is reported as an :class:`ArtifactError` naming the directory and the fix.
+- The manifest records a SHA-256 of every file. When an artifact fails to load, the checksums
+  tell a corrupt artifact (its bytes changed: delete and rebuild it) from an intact one that
+  this machine cannot load (a device, a package, a version: fix that, keep the artifact).
 """
 
 from __future__ import annotations
@@ -35,6 +38,43 @@ MANIFEST = "manifest.json"
 
 class ArtifactError(RuntimeError):
     """A cached artifact is incomplete, corrupt, or was made for other settings."""
+
+
+def file_checksums(path: Path) -> dict[str, str]:
+    """SHA-256 of every file under ``path`` (the manifest excluded), by relative path."""
+    sums = {}
+    for file in sorted(p for p in path.rglob("*") if p.is_file() and p.name != MANIFEST):
+        digest = hashlib.sha256()
+        with open(file, "rb") as handle:
+            for block in iter(lambda: handle.read(1 << 20), b""):
+                digest.update(block)
+        sums[str(file.relative_to(path))] = digest.hexdigest()
+    return sums
+
+
+def _load_failure(path: Path, manifest: dict[str, Any], err: Exception) -> ArtifactError:
+    """What a failed load means: corrupt only if the bytes differ from the manifest's sums."""
+    recorded = manifest.get("files")
+    if recorded is None:
+        return ArtifactError(
+            f"{path} could not be loaded ({err!r}); it predates checksums, so whether its files "
+            f"are damaged is unknown. If the error names a device, a package or a version, fix "
+            f"that and keep the artifact; if it is about the files' contents: {_fix(path)}"
+        )
+    found = file_checksums(path)
+    changed = sorted(
+        name for name in set(recorded) | set(found) if recorded.get(name) != found.get(name)
+    )
+    if changed:
+        return ArtifactError(
+            f"{path} is corrupt: {', '.join(changed)} differ from the checksums recorded when it "
+            f"was built ({err!r}). {_fix(path)}"
+        )
+    return ArtifactError(
+        f"{path} is intact (its files match their checksums) but could not be loaded here: "
+        f"{err!r}. Fix that cause (e.g. the device, an installed package or its version); do "
+        "not delete the artifact."
+    )
 
 
 def config_hash(key: Mapping[str, Any]) -> str:
@@ -117,7 +157,12 @@ def build_or_load(
             tmp.mkdir()
             try:
                 info = build(tmp)
-                manifest = {"kind": kind, "key": dict(key), "info": dict(info or {})}
+                manifest = {
+                    "kind": kind,
+                    "key": dict(key),
+                    "info": dict(info or {}),
+                    "files": file_checksums(tmp),
+                }
                 (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2, sort_keys=True))
                 os.replace(tmp, path)
             except BaseException:
@@ -129,6 +174,4 @@ def build_or_load(
     except ArtifactError:
         raise
     except Exception as err:
-        raise ArtifactError(
-            f"{path} could not be loaded ({err!r}): it is corrupt. {_fix(path)}"
-        ) from err
+        raise _load_failure(path, manifest, err) from err

@@ -39,6 +39,7 @@ from dyne_torchrl.builders import (
     resolve_device,
 )
 from dyne_torchrl.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint
+from dyne_torchrl.config import check_config, warn_ignored_settings
 from dyne_torchrl.embedding_training import (
     EmbeddingConfig,
     embedding_figures,
@@ -67,6 +68,9 @@ def main(cfg: DictConfig) -> float:
 
 def run(cfg: DictConfig, run_dir: Path) -> float:
     """Train the agent of ``cfg`` with outputs in ``run_dir``; return the last eval return."""
+    check_config(cfg)  # a multirun's jobs and direct callers skip the Hydra callback
+    if HydraConfig.initialized():
+        warn_ignored_settings(cfg, list(HydraConfig.get().overrides.task))
     device = resolve_device(cfg.device)
     agent_name = check_agent(cfg)
     checkpoints = [run_dir / CHECKPOINT, run_dir / f"{CHECKPOINT}.old"]

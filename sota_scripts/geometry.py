@@ -19,6 +19,7 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
+from dyne_torchrl.config import check_config
 from dyne_torchrl.embedding_training import EmbeddingConfig
 from dyne_torchrl.geometry_sweep import (
     acting_nu,
@@ -34,6 +35,7 @@ log = logging.getLogger("geometry")
 
 @hydra.main(config_path="../conf", config_name="geometry", version_base=None)
 def main(cfg: DictConfig) -> str:
+    check_config(cfg)
     configure_torch()
     base = EmbeddingConfig.from_hydra(cfg)
     kinds, coeffs = list(cfg.kinds), [float(nu) for nu in cfg.coeffs]

@@ -16,6 +16,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from dyne_torchrl.builders import check_observation
+from dyne_torchrl.config import check_config
 from dyne_torchrl.embedding_training import (
     EmbeddingConfig,
     embedding_figures,
@@ -33,6 +34,7 @@ def _log_metrics(stage: str, metrics: dict) -> None:
 
 @hydra.main(config_path="../conf", config_name="train_embedding", version_base=None)
 def main(cfg: DictConfig) -> None:
+    check_config(cfg)
     configure_torch()
     if check_observation(cfg) == "pixels":
         embedding = train_or_load_pixel_embedding(

@@ -62,3 +62,26 @@ def test_mismatched_incomplete_or_corrupt_artifacts_raise(tmp_path):
     with pytest.raises(ArtifactError, match="corrupt") as error:
         build_or_load(tmp_path, "thing", key, _build, _load)
     assert f"rm -r '{path}'" in str(error.value)
+
+
+def test_an_intact_artifact_that_fails_to_load_is_not_called_corrupt(tmp_path):
+    """A load that fails for a reason outside the artifact's bytes (here, as with device=cuda on
+    a CPU-only torch, an error of the loader) names it and never advises deleting the cache."""
+    key = {"x": 1}
+    build_or_load(tmp_path, "thing", key, _build, _load)
+    path = artifact_path(tmp_path, "thing", key)
+
+    def needs_cuda(path, manifest):
+        raise AssertionError("Torch not compiled with CUDA enabled")
+
+    with pytest.raises(ArtifactError, match="intact") as error:
+        build_or_load(tmp_path, "thing", key, _build, needs_cuda)
+    assert "corrupt" not in str(error.value) and "rm -r" not in str(error.value)
+    assert "Torch not compiled with CUDA enabled" in str(error.value)
+    assert build_or_load(tmp_path, "thing", key, _build, _load) == (42, {"note": "built"})  # kept
+    # An artifact from before checksums: the cause is unknown, both remedies are named.
+    manifest = json.loads((path / "manifest.json").read_text())
+    manifest.pop("files")
+    (path / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(ArtifactError, match="predates checksums"):
+        build_or_load(tmp_path, "thing", key, _build, needs_cuda)

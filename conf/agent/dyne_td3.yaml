@@ -1,4 +1,8 @@
 # DynE-TD3 (eq. 4-5): TD3 on whitened latent actions of the DynE decoder, k-step open-loop plans.
+defaults:
+  - base_agent  # the typed schema (dyne_torchrl.config)
+  - _self_
+
 name: dyne_td3
 hidden: [400, 300]
 lr_actor: 1.0e-3

@@ -1,4 +1,8 @@
 # TD3 on raw actions, with the same networks, noise, optimizers and schedule as DynE-TD3.
+defaults:
+  - base_agent  # the typed schema (dyne_torchrl.config)
+  - _self_
+
 name: td3
 hidden: [400, 300]
 lr_actor: 1.0e-3

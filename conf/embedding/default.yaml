@@ -1,4 +1,8 @@
 # DynE action embedding and decoder (SPEC §2-3), with the reference's settings.
+defaults:
+  - base_state_embedding  # the typed schema (dyne_torchrl.config)
+  - _self_
+
 name: default
 k: 4                        # actions per window (traj_len)
 dataset_size: 100000        # random-behaviour windows

@@ -1,6 +1,10 @@
 # SA-DynE from pixels (SPEC §6) and its action decoder (SPEC §3), with the reference's settings.
 # Read by PixelEmbeddingConfig.from_hydra together with env (task, episode length) and
 # obs=pixels (image_size, frame_stack). Select with: embedding=pixels obs=pixels
+defaults:
+  - base_pixel_embedding  # the typed schema (dyne_torchrl.config)
+  - _self_
+
 name: pixels
 k: 4                        # actions per window (traj_len)
 dataset_size: 100000        # windows; stored as frames once: about 5 GB at 64x64
