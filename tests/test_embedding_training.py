@@ -249,3 +249,36 @@ def test_window_batches_follow_torchrls_sampler_without_replacement():
     assert first_pass.unique().numel() == 256  # without replacement within a pass
     with pytest.raises(ValueError, match="cannot fill a batch"):
         WindowBatches(windows[:10], 64, seed=0, device=torch.device("cpu"))
+
+
+def test_artifacts_record_geometry_and_a_large_nu_acts(trained, cache):
+    """A decoder trained at nu_d = 1 (tiny budget, deterministic) is clearly more isometric
+    than the nu_d = 0 one of the same encoder, and records how far it moved from it."""
+    assert (trained.decoder_dir / "geometry.json").exists()
+    assert (trained.encoder_dir / "geometry.json").exists()
+    plain = trained.geometry["decoder"]
+    assert "delta_action_mean" not in plain  # nothing to compare a nu_d = 0 decoder with
+    strong = train_or_load_embedding(
+        replace(TINY, iso={**ISO, "target": "decoder", "decoder_coeff": 1.0}), cache
+    )
+    geometry = strong.geometry["decoder"]
+    assert geometry["data/iso"] < 0.5 * plain["data/iso"]
+    assert geometry["delta_action_mean"] > 0.05 and geometry["delta_action_max"] > 0.1
+    assert strong.geometry["encoder"] == trained.geometry["encoder"]  # the same encoder
+    # Read back from the artifact, not measured again.
+    again = train_or_load_embedding(
+        replace(TINY, iso={**ISO, "target": "decoder", "decoder_coeff": 1.0}), cache
+    )
+    assert again.geometry == strong.geometry
+
+
+def test_latent_metric_is_one_for_both_maps_of_iso_enc():
+    both = replace(TINY, iso={**ISO, "target": "both"})
+    assert both.latent_metric() == "raw"
+    assert replace(TINY, iso={**ISO, "target": "decoder"}).latent_metric() == "whitened"
+    assert both.without_decoder_iso().iso_for("decoder") is None
+    assert both.without_decoder_iso().encoder_key() == both.encoder_key()
+    with pytest.raises(ValueError, match="latent_metric=whitened cannot apply to the encoder"):
+        replace(TINY, iso={**ISO, "target": "both", "latent_metric": "whitened"})
+    with pytest.raises(ValueError, match="latent_metric must be one of"):
+        replace(TINY, iso={**ISO, "target": "decoder", "latent_metric": "cosine"})

@@ -11,6 +11,7 @@ from torchrl.modules import MLP
 
 from dyne_torchrl.objectives.geometry import (
     condition_number,
+    geometry_summary,
     iso_distortion,
     iso_harmonic_distortion,
     iso_log_distortion,
@@ -239,3 +240,37 @@ def test_linear_stack_jacobian_matches_torch_func(activation, n_in, n_out):
         torch.testing.assert_close(J, reference[1])
         for grad, grad_ref in zip(grads, reference[2], strict=True):
             torch.testing.assert_close(grad, grad_ref)
+
+
+@pytest.mark.parametrize("scale", [0.5, 1.0, 3.0])
+def test_geometry_summary_of_a_scaled_isometry(scale):
+    J = scale * orthonormal(8, 2, batch=50)
+    summary = geometry_summary(J)
+    assert summary["iso"] == pytest.approx(2 * (scale**2 - 1) ** 2, abs=1e-9)
+    assert summary["log"] == pytest.approx(2 * math.log(scale**2) ** 2, abs=1e-9)
+    assert summary["harmonic"] == pytest.approx(2 * scale**2)
+    assert summary["cond_median"] == pytest.approx(1.0) == summary["cond_p90"]
+
+
+def test_geometry_summary_condition_number_quantiles():
+    # Half the points have condition number 4 (singular values 2 and 1), half 100.
+    q = orthonormal(8, 2, batch=1)[0]
+    J = torch.stack(
+        [q @ torch.diag(torch.tensor(s, dtype=F64)) for s in [(2.0, 1.0)] * 5 + [(10.0, 1.0)] * 5]
+    )
+    summary = geometry_summary(J)
+    assert summary["cond_median"] == pytest.approx((4 + 100) / 2)  # between the two halves
+    assert summary["cond_p90"] == pytest.approx(100.0)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, F64])
+def test_condition_number_of_degenerate_jacobians_is_large_and_finite(dtype):
+    """J = 0 has no direction at all: never 0; rank 1: capped at the dtype's resolution."""
+    resolution = torch.finfo(dtype).eps ** 2
+    zero = torch.zeros(3, 8, 2, dtype=dtype)
+    rank_one = torch.randn(3, 8, 1, dtype=dtype) @ torch.randn(3, 1, 2, dtype=dtype)
+    for J in (zero, rank_one):
+        cond = condition_number(pullback_eigenvalues(J))
+        assert torch.isfinite(cond).all()
+        assert (cond >= 0.5 / resolution).all()
+        assert geometry_summary(J)["cond_median"] == pytest.approx(1 / resolution, rel=1e-3)

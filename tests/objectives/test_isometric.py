@@ -143,7 +143,10 @@ def test_general_module_uses_torch_func():
     loss, data = IsometricLoss(module), batch()
     assert not loss.uses_fast_path
     out = loss(data)
-    torch.testing.assert_close(out["distortion"], out["iso_distortion"])
+    # Eq. 11 by hand: autograd's Jacobian at each point, an eigensolver on J^T J.
+    J = torch.stack([torch.autograd.functional.jacobian(net, x) for x in data["latent"]])
+    expected = ((torch.linalg.eigvalsh(J.mT @ J) - 1) ** 2).sum(-1).mean()
+    torch.testing.assert_close(out["distortion"], expected)
     sequence = TensorDictSequential(module)
     torch.testing.assert_close(IsometricLoss(sequence)(data)["loss_iso"], out["loss_iso"])
 
@@ -347,3 +350,36 @@ def test_one_step_with_td3_loss():
     target_update.step()
     assert all(not torch.equal(b, p) for b, p in zip(before, params, strict=True))
     assert all(torch.isfinite(p).all() for p in params)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_sum_reduction_is_the_mean_times_the_batch(kind):
+    module, data = decoder(), batch()
+    mean = IsometricLoss(module, kind=kind, coeff=1e-3)(data)
+    summed = IsometricLoss(module, kind=kind, coeff=1e-3, reduction="sum")(data)
+    torch.testing.assert_close(summed["loss_iso"], BATCH * mean["loss_iso"])
+    torch.testing.assert_close(summed["distortion"], mean["distortion"])  # diagnostics: means
+    with pytest.raises(ValueError, match="reduction"):
+        IsometricLoss(module, reduction="max")
+
+
+def test_log_floor_bounds_the_gradient_near_rank_deficiency():
+    """Eq. 12's gradient in a singular value sigma is 4 log(sigma^2) / sigma: at sigma = 1e-4
+    about 1e5, unbounded as sigma -> 0; the relative floor bounds it by ~2 |log f| / sqrt(f)."""
+    linear = nn.Linear(2, 8, bias=False, dtype=F64)
+    with torch.no_grad():
+        q = torch.linalg.qr(torch.randn(8, 2, dtype=F64)).Q
+        linear.weight.copy_(q @ torch.diag(torch.tensor([1.0, 1e-6], dtype=F64)))
+    module = TensorDictModule(linear, in_keys=["latent"], out_keys=["y"])
+    data = batch()
+    norms = {}
+    for floor in (0.0, LOG_RELATIVE_FLOOR):
+        loss = IsometricLoss(module, kind="log", coeff=1.0, log_floor=floor)
+        (grad,) = torch.autograd.grad(loss(data)["loss_iso"], [linear.weight])
+        norms[floor] = float(grad.norm())
+    assert norms[0.0] > 1e6  # 4 |log 1e-12| / 1e-6 ~ 1e8 in the collapsed direction
+    f = LOG_RELATIVE_FLOOR * 0.5  # the mean eigenvalue is about (1 + 0) / 2
+    assert norms[LOG_RELATIVE_FLOOR] < 4 * abs(math.log(f)) / math.sqrt(f)
+    # Near sigma = 0 every eigenvalue loss's gradient in sigma scales with dlambda/dsigma = 2 sigma
+    # (iso's too): the floored loss still pushes, just without eq. 12's blow-up.
+    assert norms[LOG_RELATIVE_FLOOR] > 0

@@ -96,8 +96,13 @@ def test_pixel_td3_sees_uint8_pixels_through_trained_encoders():
         (["obs=pixels", "agent=dyne_td3", "embedding=default"], "add embedding=pixels"),
         (["embedding=pixels", "agent=dyne_td3"], "add obs=pixels"),
         (["agent=pixel_td3"], "agent=pixel_td3 is TD3 on raw pixels: add obs=pixels"),
-        (["obs=pixels", "agent.name=ppo"], "Valid agents: td3, dyne_td3, pixel_td3"),
-        (["obs.name=depth"], "Valid values: state, pixels"),
+        # The script's typed schema check (dyne_torchrl.config) refuses these first, naming
+        # the choices; check_agent alone names them too.
+        (
+            ["obs=pixels", "agent.name=ppo"],
+            "Valid agents: td3, dyne_td3, pixel_td3|agent.name=ppo is not one of the valid",
+        ),
+        (["obs.name=depth"], "Valid values: state, pixels|obs.name=depth is not one of the valid"),
         (["embedding.name=other"], "Valid values: default, pixels"),
     ],
 )

@@ -284,10 +284,13 @@ def test_concurrent_runs_train_a_shared_embedding_once(tmp_path):
     ]
     logs = "".join(child.communicate(timeout=300)[1] for child in children)
     assert [child.returncode for child in children] == [0, 0], logs
-    for kind in ("windows", "encoder", "decoder"):
-        assert logs.count(f"Building {kind}") == 1, logs
-    assert logs.count("Reusing encoder") == logs.count("Reusing decoder") == 1
+    # The first child builds the data, the encoder, the iso decoder and the nu_d = 0 decoder its
+    # geometry is measured against (reusing the encoder); the second reuses the iso decoder.
+    for kind, builds in (("windows", 1), ("encoder", 1), ("decoder", 2)):
+        assert logs.count(f"Building {kind}") == builds, logs
+    assert logs.count("Reusing encoder") == 2 and logs.count("Reusing decoder") == 1
     assert sorted(p.name.split("-")[0] for p in cache.iterdir() if p.is_dir()) == [
+        "decoder",
         "decoder",
         "encoder",
         "windows",
