@@ -1,11 +1,19 @@
 """Checkpoints of a training run, written atomically so that a killed run resumes (``resume=true``).
 
 A checkpoint is a directory ``<run_dir>/checkpoint`` with ``state.pt`` (networks, optimizers,
-counters, RNG state and the evaluation history, loadable with ``torch.load(weights_only=True)``)
-and the replay buffer in TorchRL's own ``dumps`` format. It is written to a temporary sibling and
-swapped in with renames, so at every instant either the old or the new checkpoint is complete.
-The evaluation log ``eval.csv`` is rewritten from the checkpointed history at the same time: after
-a resume it continues with no gap and no duplicated step.
+counters, RNG state, the evaluation history and how many rows the replay buffer had received,
+loadable with ``torch.load(weights_only=True)``). It is written to a temporary sibling and swapped
+in with renames, so at every instant either the old or the new checkpoint is complete. The
+evaluation log ``eval.csv`` is rewritten from the checkpointed history at the same time: after a
+resume it continues with no gap and no duplicated step.
+
+The replay buffer is not rewritten at each checkpoint (it was: 9.8 GB each time for pixel TD3 at
+1e5 steps). ``<run_dir>/replay/`` holds its rows as chunks, each written once (atomically) with the
+rows added since the previous checkpoint, before that checkpoint's swap: a checkpoint costs its
+small state plus what changed. A resume replays the chunks into the empty buffer in write order,
+from the last multiple of the buffer's capacity that still matters, so that every row lands at the
+index it had (a buffer that wrapped around included) and sampling continues exactly; chunks no
+checkpoint can need any more are deleted after the swap.
 """
 
 from __future__ import annotations
@@ -17,9 +25,11 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from tensordict import TensorDict
 
 CHECKPOINT = "checkpoint"
 EVAL_LOG = "eval.csv"
+REPLAY = "replay"
 
 
 class CheckpointError(RuntimeError):
@@ -37,36 +47,122 @@ def _replace_dir(tmp: Path, final: Path) -> None:
 
 
 def save_checkpoint(run_dir: Path, state: dict[str, Any], replay_buffer) -> None:
-    """Atomically write ``state`` (tensors and plain containers) and the replay buffer."""
+    """Atomically write ``state`` (tensors and plain containers) and the replay rows added since
+    the last checkpoint (``state`` gains ``replay_written``, the buffer's write count)."""
     run_dir = Path(run_dir)
+    previous = _checkpoint_path(run_dir)
+    saved = 0
+    if previous is not None:
+        saved = int(torch.load(previous / "state.pt", weights_only=True).get("replay_written", 0))
+    state = {**state, "replay_written": save_replay_rows(run_dir, replay_buffer, saved)}
     tmp = run_dir / f".{CHECKPOINT}.tmp"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     torch.save(state, tmp / "state.pt")
-    if len(replay_buffer):
-        replay_buffer.dumps(tmp / "replay")
     _replace_dir(tmp, run_dir / CHECKPOINT)
     write_eval_log(run_dir, state["eval_history"])
+    _drop_unneeded_chunks(run_dir, state["replay_written"], replay_buffer.storage.max_size)
+
+
+def _checkpoint_path(run_dir: Path) -> Path | None:
+    for path in (run_dir / CHECKPOINT, run_dir / f"{CHECKPOINT}.old"):
+        if (path / "state.pt").exists():
+            return path  # .old: killed between the two renames of a swap
+    return None
 
 
 def load_checkpoint(run_dir: Path, replay_buffer, device: torch.device) -> dict[str, Any] | None:
     """The last complete checkpoint of ``run_dir`` (its buffer loaded), or None if there is none."""
-    run_dir = Path(run_dir)
-    path = run_dir / CHECKPOINT
-    if not path.exists() and (run_dir / f"{CHECKPOINT}.old").exists():
-        path = run_dir / f"{CHECKPOINT}.old"  # killed between the two renames of a swap
-    if not path.exists():
+    path = _checkpoint_path(Path(run_dir))
+    if path is None:
         return None
     try:
         state = torch.load(path / "state.pt", map_location=device, weights_only=True)
-        if (path / "replay").exists():
+        if (path / "replay").exists():  # a checkpoint from before the incremental replay
             replay_buffer.loads(path / "replay")
+        elif state.get("replay_written"):
+            load_replay_rows(Path(run_dir), replay_buffer, int(state["replay_written"]))
     except Exception as error:
         raise CheckpointError(
             f"The checkpoint in {path} cannot be read ({type(error).__name__}: {error}). Delete "
-            "that directory to start the run over, or point hydra.run.dir at another run."
+            f"that directory and {Path(run_dir) / REPLAY} to start the run over, or point "
+            "hydra.run.dir at another run."
         ) from error
     return state
+
+
+def _chunk_name(start: int, end: int) -> str:
+    return f"rows-{start:012d}-{end:012d}.pt"
+
+
+def _chunks(run_dir: Path) -> list[tuple[int, int, Path]]:
+    """``(start, end, file)`` of every replay chunk, by start."""
+    found = []
+    for file in (run_dir / REPLAY).glob("rows-*-*.pt"):
+        _, start, end = file.stem.split("-")
+        found.append((int(start), int(end), file))
+    return sorted(found)
+
+
+def _replay_start(written: int, capacity: int) -> int:
+    # Replaying from a multiple of the capacity puts row r at index r % capacity, where the
+    # buffer had it; the rows still stored are the last `capacity` ones.
+    return capacity * (max(0, written - capacity) // capacity)
+
+
+def save_replay_rows(run_dir: Path, replay_buffer, saved: int) -> int:
+    """Write the rows the buffer received after its first ``saved`` ones as one chunk (atomic);
+    return its write count. Rows already overwritten (more than a capacity since ``saved``)
+    are gone: the chunk starts at the oldest row still stored."""
+    written, capacity = int(replay_buffer.write_count), int(replay_buffer.storage.max_size)
+    start = max(saved, written - capacity)
+    for first, _, file in _chunks(Path(run_dir)):
+        if first >= saved:  # written by a checkpoint that was killed before its swap
+            file.unlink()
+    if written > start:
+        rows = replay_buffer.storage.get(torch.arange(start, written) % capacity)
+        folder = Path(run_dir) / REPLAY
+        folder.mkdir(parents=True, exist_ok=True)
+        final = folder / _chunk_name(start, written)
+        tmp = folder / f".{final.name}.tmp"
+        torch.save(rows.cpu().to_dict(), tmp)
+        os.replace(tmp, final)
+    return written
+
+
+def load_replay_rows(run_dir: Path, replay_buffer, written: int) -> None:
+    """Refill the empty ``replay_buffer`` with the rows of the chunks up to write count
+    ``written``, each at the index it had."""
+    capacity = int(replay_buffer.storage.max_size)
+    start = _replay_start(written, capacity)
+    chunks = [(a, b, f) for a, b, f in _chunks(run_dir) if a < written and b > start]
+    expected = max(start, written - capacity)
+    covered = [(a, b) for a, b, _ in chunks]
+    if not chunks or chunks[0][0] > expected or chunks[-1][1] != written:
+        raise CheckpointError(
+            f"{Path(run_dir) / REPLAY} lacks replay rows: the checkpoint needs rows "
+            f"[{expected}, {written}), the chunks hold {covered}."
+        )
+    for a, b, file in chunks:
+        rows = TensorDict(torch.load(file, weights_only=True), batch_size=[b - a])
+        skip = max(0, start - a)
+        if rows.numel() > skip:
+            replay_buffer.extend(rows[skip:].to(replay_buffer.storage.device))
+    # The writer counts what it wrote since the buffer was made: restore the run's count.
+    writer = replay_buffer._writer
+    writer_state = writer.state_dict()
+    writer_state.update({"_write_count": written, "_cursor": written % capacity})
+    writer.load_state_dict(writer_state)
+
+
+def _drop_unneeded_chunks(run_dir: Path, written: int, capacity: int) -> None:
+    # After a swap the older checkpoint is gone; its rows below the new replay start too.
+    start = _replay_start(written, capacity)
+    for _, end, file in _chunks(run_dir):
+        if end <= start:
+            file.unlink(missing_ok=True)
+    for leftover in (Path(run_dir) / REPLAY).glob(".rows-*.tmp"):
+        leftover.unlink(missing_ok=True)
 
 
 def write_eval_log(run_dir: Path, history: list[tuple[int, float]]) -> None:
