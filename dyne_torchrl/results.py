@@ -357,6 +357,6 @@ def summarize(
     header = f"![learning curves]({png.name})\n\n{len(runs)} runs.\n\n"
     stats = f"\n## Aggregate statistics\n\n![performance profiles]({profiles.name})\n\n"
     table.write_text(
-        header + markdown_table(curves, steps) + stats + statistics_table(runs, baseline)
+        header + markdown_table(curves, steps) + stats + statistics_table(runs, baseline, reps=reps)
     )
     return png, table
