@@ -168,54 +168,47 @@ DEVICE = re.compile(r"^(auto|cpu|cuda(:\d+)?|mps)$")
 
 
 @dataclass
-class ConfigSchema:
-    """``config.yaml``: the RL run."""
+class _JobSchema:
+    """What every job reads: the task, the embedding and its regularizer, where it is cached."""
 
     env: EnvSchema = MISSING
-    obs: ObsSchema = MISSING
-    agent: AgentSchema = MISSING
     iso: IsoSchema = MISSING
     embedding: Any = MISSING
-    logger: LoggerSchema = MISSING
-    seed: int = non_negative(0)
-    total_steps: int = positive(50_000)
-    eval_every: int = positive(1000)
-    eval_episodes: int = positive(10)
-    device: str = "auto"
-    resume: bool = False
-    video: bool = False
-    cache_dir: str = MISSING
-
-
-@dataclass
-class EmbeddingJobSchema:
-    """``train_embedding.yaml``: an embedding alone."""
-
-    env: EnvSchema = MISSING
-    obs: ObsSchema = MISSING
-    iso: IsoSchema = MISSING
-    embedding: Any = MISSING
-    logger: LoggerSchema = MISSING
     seed: int = non_negative(0)
     device: str = "cpu"
     cache_dir: str = MISSING
 
 
 @dataclass
-class GeometryJobSchema:
+class EmbeddingJobSchema(_JobSchema):
+    """``train_embedding.yaml``: an embedding alone."""
+
+    obs: ObsSchema = MISSING
+    logger: LoggerSchema = MISSING
+
+
+@dataclass
+class ConfigSchema(EmbeddingJobSchema):
+    """``config.yaml``: the RL run."""
+
+    agent: AgentSchema = MISSING
+    device: str = "auto"
+    total_steps: int = positive(50_000)
+    eval_every: int = positive(1000)
+    eval_episodes: int = positive(10)
+    resume: bool = False
+    video: bool = False
+
+
+@dataclass
+class GeometryJobSchema(_JobSchema):
     """``geometry.yaml``: the ν sweep of the geometry."""
 
-    env: EnvSchema = MISSING
-    iso: IsoSchema = MISSING
-    embedding: Any = MISSING
     kinds: list[str] = field(default_factory=lambda: ["iso", "log", "harmonic"])
     coeffs: list[float] = field(default_factory=lambda: [1e-4, 1e-3, 1e-2, 1e-1, 1.0])
     seeds: list[int] = field(default_factory=lambda: [0])
     max_latent_error: float = positive(0.1)
     out: str | None = None
-    seed: int = non_negative(0)
-    device: str = "cpu"
-    cache_dir: str = MISSING
 
 
 def register_configs() -> None:
@@ -254,11 +247,7 @@ def _schema_fields(node: Any, root: bool = False) -> dict[str, Any]:
     if not root:
         return {}
     # A root merged with Hydra's own node loses its type: its keys are those of the jobs.
-    return {
-        item.name: item
-        for job in (GeometryJobSchema, EmbeddingJobSchema, ConfigSchema)
-        for item in fields(job)
-    }
+    return {item.name: item for job in (GeometryJobSchema, ConfigSchema) for item in fields(job)}
 
 
 def check_config(cfg: DictConfig) -> None:
