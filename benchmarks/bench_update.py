@@ -1,6 +1,7 @@
 """Time per TD3 / DynE-TD3 update, beside a plain eager PyTorch TD3 measured in the same run.
 
-Run: ``python benchmarks/bench_update.py [--updates 300] [--rounds 3]``.
+Run: ``python benchmarks/bench_update.py [--updates 300] [--rounds 3] [--device cuda]
+[--compile] [--cudagraphs]``.
 
 Shapes (SPEC §8): batch 100, 400-300 ReLU networks, twin critics, actor every 2nd update,
 11-d states, 2-d (latent) actions, k = 4. Rows, each the best of the per-round medians of
@@ -12,12 +13,14 @@ interleaved rounds:
 (c) our TD3 update and (d) our DynE-TD3 update, exactly as ``sota_scripts/dyne_td3.py`` builds
     and runs them with the default ``agent.update=auto`` (the lean update and its replay
     sampler); (d') the same DynE-TD3 agent with ``agent.update=torchrl`` (TD3Loss + SoftUpdate
-    on TensorDicts), and with ``--compile`` (e) ``agent.compile=true``;
+    on TensorDicts), with ``--compile`` (e) ``agent.compile=true`` and with ``--cudagraphs``
+    (CUDA only) (f) ``agent.cudagraphs=true``;
 plus the compute floor (the forward and backward matrix products of one update alone), and
 one optimizer step of each embedding stage as ``train_or_load_embedding`` runs it: the DynE
 encoder step (eq. 1-2) with and without iso on the encoder (eq. 8), the decoder step (eq. 3)
 with and without iso / iso-log / iso-harmonic on the decoder (eq. 10-13).
-All rows run with the scripts' process settings (``configure_torch``) and the same threads.
+All rows run with the scripts' process settings (``configure_torch``) and the same threads, on
+``--device`` (on CUDA every timed call ends with a synchronize).
 The last line reads ``dyne_td3/eager ratio: X`` with X = (d) / (a).
 """
 
@@ -54,8 +57,15 @@ BATCH, OBS, ACT, K, BUFFER = 100, 11, 2, 4, 50_000
 CONF = str(Path(__file__).resolve().parents[1] / "conf")
 
 
+DEVICE = torch.device("cpu")  # set by --device
+
+
 def random_steps(n: int) -> TensorDict:
     """Stored steps in the layout the script's replay buffer holds (both agents' keys)."""
+    return _random_steps(n).to(DEVICE)
+
+
+def _random_steps(n: int) -> TensorDict:
     return TensorDict(
         {
             "observation": torch.randn(n, OBS),
@@ -85,8 +95,8 @@ class EagerTD3:
     """Fujimoto-style TD3: separate Q1/Q2 modules, default Adam, Python-loop target update."""
 
     def __init__(self):
-        self.actor = mlp(OBS, ACT)
-        self.q1, self.q2 = mlp(OBS + 2 * ACT, 1), mlp(OBS + 2 * ACT, 1)
+        self.actor = mlp(OBS, ACT).to(DEVICE)
+        self.q1, self.q2 = mlp(OBS + 2 * ACT, 1).to(DEVICE), mlp(OBS + 2 * ACT, 1).to(DEVICE)
         self.actor_t, self.q1_t, self.q2_t = map(copy.deepcopy, (self.actor, self.q1, self.q2))
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=1e-3)
         self.critic_opt = torch.optim.Adam([*self.q1.parameters(), *self.q2.parameters()], lr=1e-3)
@@ -103,7 +113,7 @@ class EagerTD3:
         return net(torch.cat([s, a.repeat(1, 2)], 1))  # the reference's action repeat
 
     def update(self):
-        idx = torch.randint(0, BUFFER, (BATCH,))
+        idx = torch.randint(0, BUFFER, (BATCH,), device=DEVICE)
         s, a, r, s2, nd = self.s[idx], self.a[idx], self.r[idx], self.s2[idx], self.nd[idx]
         with torch.no_grad():
             noise = (torch.randn_like(a) * 0.2).clamp(-0.5, 0.5)
@@ -133,12 +143,14 @@ class EagerTD3:
 def stock_torchrl():
     actor = make_actor(OBS, ACT, 1.0)
     critic = make_critic(OBS, ACT)
-    loss = TD3Loss(actor, critic, bounds=(-1.0, 1.0), loss_function="l2")
+    loss = TD3Loss(actor, critic, bounds=(-1.0, 1.0), loss_function="l2").to(DEVICE)
     loss.make_value_estimator(ValueEstimators.TD0, gamma=0.99)
     updater = SoftUpdate(loss, tau=0.005)
     critic_opt = torch.optim.Adam(loss.qvalue_network_params.values(True, True), lr=1e-3)
     actor_opt = torch.optim.Adam(loss.actor_network_params.values(True, True), lr=1e-3)
-    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(BUFFER), batch_size=BATCH)
+    buffer = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(BUFFER, device=DEVICE), batch_size=BATCH
+    )
     buffer.extend(random_steps(BUFFER).select("observation", "action", "next"))
     state = {"it": 0}
 
@@ -162,7 +174,9 @@ def stock_torchrl():
 # -- (c), (d) ours, as the script builds them ----------------------------------------------------
 def compose_config(*overrides: str):
     with initialize_config_dir(config_dir=CONF, version_base=None):
-        return compose(config_name="config", overrides=["cache_dir=.", *overrides])
+        return compose(
+            config_name="config", overrides=["cache_dir=.", f"device={DEVICE}", *overrides]
+        )
 
 
 def ours(agent_name: str, *overrides: str):
@@ -171,9 +185,11 @@ def ours(agent_name: str, *overrides: str):
     if agent_name == "dyne_td3":
         decoder = ActionDecoder(ACT, K)
         decoder.set_latent_stats(torch.zeros(ACT), torch.ones(ACT), 3.0)
-    env = make_rl_env(cfg, decoder)
+        decoder = decoder.to(DEVICE)
+    env = make_rl_env(cfg, decoder, device=DEVICE)
     agent = make_agent(cfg, env, decoder)
-    buffer = make_replay_buffer(cfg, torch.device("cpu"))
+    agent.loss.to(DEVICE)
+    buffer = make_replay_buffer(cfg, DEVICE)
     buffer.extend(random_steps(BUFFER).select(*agent.stored_keys))
     update, sample = make_update_step(cfg, agent, buffer, *make_optimizers(cfg, agent.loss))
     state = {"it": 0}
@@ -194,12 +210,12 @@ def embedding_steps() -> dict:
         target = "both" if iso != "none" else "decoder"
         config = EmbeddingConfig.from_hydra(compose_config(f"iso={iso}", f"iso.target={target}"))
         config = dataclasses.replace(config, stats_batches=10)
-        encoder, _, stage = encoder_stage(config, data, torch.device("cpu"))
+        encoder, _, stage = encoder_stage(config, data, DEVICE)
         if iso in ("none", "iso"):
             label = "embedding step (eq. 1-2)" + (" + iso-enc" if iso == "iso" else "")
             rows[label] = stage_step(stage)
         decoder_name = {"none": "", "iso": " + iso", "log": " + iso-log", "harmonic": " + iso-harm"}
-        _, stage = decoder_stage(config, encoder, data, torch.device("cpu"))
+        _, stage = decoder_stage(config, encoder, data, DEVICE)
         rows["decoder step (eq. 3)" + decoder_name[iso]] = stage_step(stage)
     return rows
 
@@ -213,10 +229,10 @@ def stage_step(stage):
 
 def floor():
     """The matrix products of one update alone (forward + backward of every network pass)."""
-    x_critic = torch.randn(BATCH, OBS + 2 * ACT, requires_grad=True)
-    x_actor = torch.randn(BATCH, OBS, requires_grad=True)
-    q = mlp(OBS + 2 * ACT, 1)
-    pi = mlp(OBS, ACT)
+    x_critic = torch.randn(BATCH, OBS + 2 * ACT, device=DEVICE, requires_grad=True)
+    x_actor = torch.randn(BATCH, OBS, device=DEVICE, requires_grad=True)
+    q = mlp(OBS + 2 * ACT, 1).to(DEVICE)
+    pi = mlp(OBS, ACT).to(DEVICE)
 
     def step():
         with torch.no_grad():  # target actor and 2 target critics
@@ -234,12 +250,15 @@ def floor():
 
 
 def median_ms(fn, updates: int) -> float:
+    sync = torch.cuda.synchronize if DEVICE.type == "cuda" else (lambda: None)
     for _ in range(20):
         fn()
     times = []
     for _ in range(updates):
+        sync()
         start = time.perf_counter()
         fn()
+        sync()  # a GPU step is timed when it has run, not when it was queued
         times.append(time.perf_counter() - start)
     return statistics.median(times) * 1e3
 
@@ -249,7 +268,15 @@ def main() -> None:
     parser.add_argument("--updates", type=int, default=300)
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--compile", action="store_true", help="add agent.compile=true")
+    parser.add_argument(
+        "--cudagraphs", action="store_true", help="add agent.cudagraphs=true (CUDA only)"
+    )
+    parser.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
     args = parser.parse_args()
+    global DEVICE
+    DEVICE = torch.device(args.device)
+    if args.cudagraphs and DEVICE.type != "cuda":
+        parser.error("--cudagraphs needs --device cuda")
     configure_torch()
     baseline = EagerTD3()
     rows = {
@@ -262,13 +289,18 @@ def main() -> None:
     }
     if args.compile:
         rows["(e) dyne_td3, compile=true"] = ours("dyne_td3", "agent.compile=true")
+    if args.cudagraphs:
+        rows["(f) dyne_td3, cudagraphs=true"] = ours("dyne_td3", "agent.cudagraphs=true")
     rows.update(embedding_steps())
     best = {name: float("inf") for name in rows}
     for _ in range(args.rounds):  # interleaved, best median: outside load hits all rows alike
         for name, fn in rows.items():
             best[name] = min(best[name], median_ms(fn, args.updates))
     base = best["(a) eager TD3 baseline"]
-    print(f"threads: {torch.get_num_threads()}, batch {BATCH}, 400-300, twin critics")
+    print(
+        f"device: {DEVICE}, threads: {torch.get_num_threads()}, batch {BATCH}, 400-300, "
+        "twin critics"
+    )
     print(f"{'step':<36}{'ms':>8}{'vs (a)':>9}")
     for name, value in best.items():
         print(f"{name:<36}{value:>8.2f}{value / base:>8.2f}x")

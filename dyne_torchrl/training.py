@@ -29,6 +29,11 @@ def configure_torch() -> None:
     decoder epoch from 4 s to 90 s. Flushing them to zero changes results by less than 1e-38.
     """
     torch.set_flush_denormal(True)
+    if os.environ.get("DYNE_DETERMINISTIC") == "1":
+        # For comparisons that must be repeatable on a GPU (benchmarks/gpu_check.py); cuBLAS
+        # also needs CUBLAS_WORKSPACE_CONFIG=:4096:8 in the environment.
+        torch.backends.cudnn.deterministic = True
+        torch.backends.cudnn.benchmark = False
 
 
 class PhaseTimer:
