@@ -154,8 +154,30 @@ def evaluate(policy, env, max_steps: int) -> float:
     return float(rollout["next", "episode_reward"][..., -1, :].mean())
 
 
-def make_logger(cfg: DictConfig, run_dir: Path, experiment: str):
-    """TorchRL's CSV, wandb (offline unless configured) or TensorBoard logger under ``run_dir``."""
+def run_group(cfg: DictConfig) -> str:
+    """The variant a run belongs to, the same for all its seeds: env, obs, agent, iso kind,
+    target and weights (wandb's ``group``, so that a dashboard aggregates seeds)."""
+    parts = [cfg.env.name, cfg.obs.name]
+    agent = OmegaConf.select(cfg, "agent.name")
+    if agent is not None:
+        parts.append(agent)
+    iso = cfg.iso
+    if iso.kind is None or agent in ("td3", "pixel_td3"):
+        parts.append("iso-none")
+    else:
+        parts.append(
+            f"iso-{iso.kind}_{iso.target}_nud{iso.decoder_coeff:g}_nue{iso.encoder_coeff:g}"
+            + ("" if iso.get("reduction", "mean") == "mean" else f"_{iso.reduction}")
+        )
+    return "/".join(parts)
+
+
+def make_logger(cfg: DictConfig, run_dir: Path, experiment: str, job_type: str = "train"):
+    """TorchRL's CSV, wandb (offline unless configured) or TensorBoard logger under ``run_dir``.
+
+    A wandb run carries ``group`` (:func:`run_group`: its seeds are one group on a dashboard),
+    ``job_type``, tags (env, obs, agent, iso kind) and the full resolved config.
+    """
     backend = cfg.logger.backend
     if backend not in LOGGERS:
         raise ValueError(f"Unknown logger {backend!r}. Valid loggers: {', '.join(LOGGERS)}.")
@@ -171,13 +193,26 @@ def make_logger(cfg: DictConfig, run_dir: Path, experiment: str):
     from torchrl.record.loggers.wandb import WandbLogger
 
     os.environ.setdefault("WANDB_SILENT", "true")
+    group = run_group(cfg)
     return WandbLogger(
         experiment,
         offline=cfg.logger.mode != "online",
         save_dir=str(run_dir),
         project=cfg.logger.project,
         config=OmegaConf.to_container(cfg, resolve=True),
+        group=group,
+        job_type=job_type,
+        tags=group.split("/"),
     )
+
+
+def close_logger(logger) -> None:
+    """Flush and close the logger's backend (a wandb run writes its record as it finishes)."""
+    experiment = getattr(logger, "experiment", None)
+    for method in ("finish", "close"):  # wandb's run, TensorBoard's SummaryWriter
+        if callable(getattr(experiment, method, None)):
+            getattr(experiment, method)()
+            return
 
 
 def log_metrics(logger, metrics: dict[str, float], step: int) -> None:

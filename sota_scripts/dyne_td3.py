@@ -49,6 +49,7 @@ from dyne_torchrl.pixel_embedding import PixelEmbeddingConfig, train_or_load_pix
 from dyne_torchrl.training import (
     PhaseTimer,
     check_finite,
+    close_logger,
     configure_torch,
     evaluate,
     log_metrics,
@@ -220,6 +221,7 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
             cfg, decoder, seed=EVAL_SEED, device=device, state_encoder=state_encoder
         )
         record_video(agent.policy, video_env, run_dir / "final.mp4", cfg.env.max_episode_steps)
+    close_logger(logger)
     log.info("Final evaluation return %.2f at step %d (%s)", last_eval, steps, run_dir)
     return last_eval
 

@@ -23,7 +23,7 @@ from dyne_torchrl.embedding_training import (
     train_or_load_embedding,
 )
 from dyne_torchrl.pixel_embedding import PixelEmbeddingConfig, train_or_load_pixel_embedding
-from dyne_torchrl.training import configure_torch, log_metrics, make_logger
+from dyne_torchrl.training import close_logger, configure_torch, log_metrics, make_logger
 
 logger = logging.getLogger(__name__)
 
@@ -57,9 +57,9 @@ def main(cfg: DictConfig) -> None:
         for stage, geometry in embedding.geometry.items():
             _log_metrics(f"{stage} geometry", geometry)
         run_dir = Path(HydraConfig.get().runtime.output_dir)
-        log_metrics(
-            make_logger(cfg, run_dir, "embedding"), embedding_figures(embedding.geometry), 0
-        )
+        metrics_logger = make_logger(cfg, run_dir, "embedding", job_type="embedding")
+        log_metrics(metrics_logger, embedding_figures(embedding.geometry), 0)
+        close_logger(metrics_logger)
         logger.info("encoder: %s", embedding.encoder_dir)
     logger.info(
         "decoder: %s (max_embedding=%.4f)", embedding.decoder_dir, embedding.decoder.max_embedding

@@ -77,6 +77,11 @@ def test_wandb_logs_offline(tmp_path, monkeypatch):
     _script().run(cfg, tmp_path)
     runs = list((tmp_path / "wandb").glob("offline-run-*"))
     assert runs and any(runs[0].glob("*.wandb"))
+    # The offline run holds its group (the variant: its seeds aggregate on a dashboard), its
+    # job type and the resolved config (wandb's record file keeps strings as they are).
+    record = next(runs[0].glob("*.wandb")).read_bytes()
+    assert b"reacher_vertical/state/td3/iso-none" in record
+    assert b"train" in record and b"eval_episodes" in record
 
 
 def test_tensorboard_logger_and_final_video(tmp_path):
