@@ -68,7 +68,9 @@ def main(cfg: DictConfig) -> float:
 
 
 def run(cfg: DictConfig, run_dir: Path) -> float:
-    """Train the agent of ``cfg`` with outputs in ``run_dir``; return the last eval return."""
+    """Train the agent of ``cfg`` with outputs in ``run_dir``; return the run's score, its mean
+    evaluation return over all its evaluations (the objective ``hydra/sweeper=optuna_nu``
+    maximizes; ``dyne_torchrl.statistics.run_score``)."""
     check_config(cfg)  # a multirun's jobs and direct callers skip the Hydra callback
     if HydraConfig.initialized():
         warn_ignored_settings(cfg, list(HydraConfig.get().overrides.task))
@@ -222,8 +224,15 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
         )
         record_video(agent.policy, video_env, run_dir / "final.mp4", cfg.env.max_episode_steps)
     close_logger(logger)
-    log.info("Final evaluation return %.2f at step %d (%s)", last_eval, steps, run_dir)
-    return last_eval
+    score = sum(value for _, value in history) / len(history)
+    log.info(
+        "Final evaluation return %.2f at step %d, score (mean over the run) %.2f (%s)",
+        last_eval,
+        steps,
+        score,
+        run_dir,
+    )
+    return score
 
 
 def ended_episode_return(batch) -> float | None:

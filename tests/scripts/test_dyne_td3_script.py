@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
 from hydra.errors import HydraException
@@ -64,7 +65,7 @@ def test_tiny_runs_train_and_evaluate(overrides, tmp_path, cache_dir):
     final = _script().run(cfg, tmp_path)
     history = read_eval_log(tmp_path)
     assert [step for step, _ in history] == [0, 100, 200]
-    assert history[-1][1] == pytest.approx(final)
+    assert np.mean([value for _, value in history]) == pytest.approx(final)  # the score
     assert -400 < final < 0  # a real return of the task, not a placeholder
     scalars = tmp_path / "logs"
     logged = {p.name for p in scalars.rglob("*.csv")}

@@ -7,6 +7,7 @@ import math
 import re
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
@@ -131,7 +132,7 @@ def test_tiny_pixel_runs(agent, extra, tmp_path, cache_dir, monkeypatch):
     history = read_eval_log(tmp_path / "run")
     assert [step for step, _ in history] == [0, 100, 200]
     assert all(math.isfinite(value) and -400 < value < 0 for _, value in history)
-    assert history[-1][1] == pytest.approx(final)
+    assert np.mean([value for _, value in history]) == pytest.approx(final)  # the score
     if "video=true" in extra:  # the video env observes through the encoder too
         assert (tmp_path / "run" / "final.mp4").stat().st_size > 10_000
     renders = sorted((tmp_path / "run" / "renders").glob("recon_epoch*.png"))
