@@ -21,7 +21,7 @@ import logging
 import os
 import time
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -38,9 +38,11 @@ from dyne_torchrl.data.pixel_windows import (
     pixel_window_dataset_key,
 )
 from dyne_torchrl.data.windows import WindowDataset
+from dyne_torchrl.embedding_geometry import decoder_geometry, encoder_geometry
 from dyne_torchrl.embedding_training import (
     ACTION_BOUND,
     DECODER_SETTINGS,
+    GEOMETRY,
     EmbeddingConfig,
     WindowBatches,
     fit_step,
@@ -48,6 +50,7 @@ from dyne_torchrl.embedding_training import (
     hydra_settings,
     isometric_losses,
     load_decoder_artifact,
+    read_geometry,
     train_decoder,
 )
 from dyne_torchrl.modules.action_embedding import ActionDecoder
@@ -368,6 +371,9 @@ class TrainedPixelEmbedding:
             "renders"`` holds the reconstruction PNGs unless another folder was given).
         metrics: ``"model"``: the per-epoch history and the training ``seconds``;
             ``"decoder"``: the decoder's last-epoch means and ``seconds``.
+        geometry: ``"encoder"`` (e_a's mean) and ``"decoder"`` (d_a), as the state embedding
+            records them (:mod:`dyne_torchrl.embedding_geometry`), the decoder's without a
+            ``nu_d = 0`` comparison (that would train a second pixel decoder).
     """
 
     model: StateActionDynE
@@ -376,6 +382,7 @@ class TrainedPixelEmbedding:
     model_dir: Path
     decoder_dir: Path
     metrics: dict[str, Any]
+    geometry: dict[str, dict[str, float]] = field(default_factory=dict)
 
 
 def _save_config(path: Path, config: PixelEmbeddingConfig, metrics: Mapping[str, Any]) -> None:
@@ -444,6 +451,13 @@ def train_or_load_pixel_embedding(
     action_config = config.action_config()
     encoder = model.action_encoder
 
+    def measure(decoder: ActionDecoder) -> dict[str, dict[str, float]]:
+        actions = data().action_windows()["action_sequence"].to(device)
+        return {
+            "encoder": encoder_geometry(encoder.mean_map(), actions, ACTION_BOUND),
+            "decoder": decoder_geometry(decoder, encoder.mean_map(), actions),
+        }
+
     def build_decoder(path: Path) -> dict[str, Any]:
         # d_a only sees action sequences: the pixels are never read.
         windows = WindowDataset(data().action_windows(), TensorDict())
@@ -453,6 +467,8 @@ def train_or_load_pixel_embedding(
         metrics["seconds"] = time.perf_counter() - start
         torch.save(decoder.state_dict(), path / "decoder.pt")
         _save_config(path, config, metrics)
+        geometry = measure(decoder)
+        (path / GEOMETRY).write_text(json.dumps(geometry, indent=2, sort_keys=True))
         return {"action_dim": decoder.action_dim, "embed_dim": decoder.embed_dim}
 
     def load_decoder(path: Path, manifest: dict[str, Any]):
@@ -463,6 +479,8 @@ def train_or_load_pixel_embedding(
     decoder, decoder_metrics, decoder_dir = build_or_load(
         cache_dir, "sa_dyne_decoder", config.decoder_key(), build_decoder, load_decoder
     )
+
+    geometry = read_geometry(decoder_dir, lambda: measure(decoder))
     model.requires_grad_(False)
     return TrainedPixelEmbedding(
         model=model,
@@ -471,4 +489,5 @@ def train_or_load_pixel_embedding(
         model_dir=model_dir,
         decoder_dir=decoder_dir,
         metrics={"model": model_metrics, "decoder": decoder_metrics},
+        geometry=geometry,
     )

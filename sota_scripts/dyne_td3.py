@@ -100,6 +100,7 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
         state_encoder = embedding.model.state_encoder
         if agent_name == "dyne_td3":
             decoder = frozen(embedding.decoder)
+            geometry = embedding_figures(embedding.geometry)
     elif agent_name == "dyne_td3":
         embedding = train_or_load_embedding(EmbeddingConfig.from_hydra(cfg), cfg.cache_dir, device)
         decoder = frozen(embedding.decoder)

@@ -79,6 +79,11 @@ def test_artifacts_are_built_once_and_reloaded(tmp_path, monkeypatch):
     for name, value in first.model.state_dict().items():
         torch.testing.assert_close(again.model.state_dict()[name], value)
     torch.testing.assert_close(again.decoder.max_embedding, first.decoder.max_embedding)
+    # The decoder artifact records both maps' geometry; a reload reads it back.
+    assert (first.decoder_dir / "geometry.json").exists()
+    assert {"data/iso", "box/iso", "latent_error"} <= set(first.geometry["decoder"])
+    assert {"data/iso", "box/cond_p90"} <= set(first.geometry["encoder"])
+    assert again.geometry == first.geometry
 
 
 def test_the_pixels_config_group_holds_the_defaults():
