@@ -9,6 +9,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
@@ -221,8 +222,11 @@ def log_metrics(logger, metrics: dict[str, float], step: int) -> None:
 
 
 @torch.no_grad()
-def record_video(policy, env, path: Path, max_steps: int, size: int = 256) -> None:
-    """An mp4 of one deterministic episode of the first of ``env``'s simulations."""
+def record_video(
+    policy, env, path: Path, max_steps: int, size: int = 256, logger=None, step: int = 0
+) -> None:
+    """An mp4 of one deterministic episode of the first of ``env``'s simulations, also sent to
+    ``logger`` when it shows videos (wandb, TensorBoard) as ``eval/final_video``."""
     import imageio
 
     from dyne_envs.rendering import FrameRenderer
@@ -238,3 +242,21 @@ def record_video(policy, env, path: Path, max_steps: int, size: int = 256) -> No
         env.rollout(max_steps, policy, callback=grab, break_when_any_done=False)
     renderer.close()
     imageio.mimwrite(path, frames, fps=50)
+    if logger is not None:
+        log_video(logger, path, frames, step)
+
+
+def log_video(logger, path: Path, frames: list, step: int, fps: int = 50) -> None:
+    """Send a recorded episode to the logger's backend: wandb takes the mp4 file itself,
+    TensorBoard the frames (its encoder needs moviepy < 2, in the ``video`` extra); the CSV
+    logger has no videos (the file is beside it)."""
+    from torchrl.record.loggers.tensorboard import TensorboardLogger
+    from torchrl.record.loggers.wandb import WandbLogger
+
+    if isinstance(logger, WandbLogger):
+        import wandb
+
+        logger.experiment.log({"eval/final_video": wandb.Video(str(path), format="mp4")})
+    elif isinstance(logger, TensorboardLogger):
+        video = torch.as_tensor(np.stack(frames)).permute(0, 3, 1, 2).unsqueeze(0)
+        logger.experiment.add_video("eval/final_video", video, step, fps=fps)

@@ -223,7 +223,14 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
         video_env = make_rl_env(
             cfg, decoder, seed=EVAL_SEED, device=device, state_encoder=state_encoder
         )
-        record_video(agent.policy, video_env, run_dir / "final.mp4", cfg.env.max_episode_steps)
+        record_video(
+            agent.policy,
+            video_env,
+            run_dir / "final.mp4",
+            cfg.env.max_episode_steps,
+            logger=logger,
+            step=steps,
+        )
     close_logger(logger)
     score = sum(value for _, value in history) / len(history)
     log.info(

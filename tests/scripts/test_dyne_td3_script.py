@@ -74,9 +74,10 @@ def test_tiny_runs_train_and_evaluate(overrides, tmp_path, cache_dir):
 
 def test_wandb_logs_offline(tmp_path, monkeypatch):
     monkeypatch.setenv("WANDB_MODE", "offline")
-    cfg = _config(["agent=td3", "logger=wandb", *TINY_AGENT, f"cache_dir={tmp_path}"])
+    cfg = _config(["agent=td3", "logger=wandb", "video=true", *TINY_AGENT, f"cache_dir={tmp_path}"])
     _script().run(cfg, tmp_path)
     runs = list((tmp_path / "wandb").glob("offline-run-*"))
+    assert list(runs[0].rglob("media/videos/**/*.mp4"))  # the final video went to wandb too
     assert runs and any(runs[0].glob("*.wandb"))
     # The offline run holds its group (the variant: its seeds aggregate on a dashboard), its
     # job type and the resolved config (wandb's record file keeps strings as they are).
@@ -89,7 +90,8 @@ def test_tensorboard_logger_and_final_video(tmp_path):
     cfg = _config(["agent=td3", "logger=tensorboard", "video=true", *TINY_AGENT])
     cfg.cache_dir = str(tmp_path)
     _script().run(cfg, tmp_path)
-    assert list((tmp_path / "logs").rglob("events.out.tfevents.*"))
+    (events,) = (tmp_path / "logs").rglob("events.out.tfevents.*")
+    assert b"eval/final_video" in events.read_bytes()  # the video went to TensorBoard too
     video = tmp_path / "final.mp4"
     assert video.exists() and video.stat().st_size > 10_000
 
