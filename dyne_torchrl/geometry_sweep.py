@@ -163,6 +163,10 @@ def plot_rows(rows: Sequence[dict[str, Any]], path: Path) -> None:
     means = _means(rows)
     zero = means[("none", 0.0)]
     kinds = list(dict.fromkeys(row["kind"] for row in rows if row["kind"] != "none"))
+    # A decoder sweep shows how far the map moved; an encoder sweep (no nu = 0 decoder to
+    # compare with) the encoder's own cost, its prediction error.
+    moved = any(math.isfinite(row["delta_action_mean"]) for row in means.values())
+    third = "delta_action_mean" if moved else "prediction_mse"
     figure, axes = plt.subplots(1, 3, figsize=(14, 4))
     for kind in kinds:
         points = sorted((nu, row) for (k, nu), row in means.items() if k == kind)
@@ -170,13 +174,15 @@ def plot_rows(rows: Sequence[dict[str, Any]], path: Path) -> None:
         measure = f"data/{'iso' if kind == 'relaxed' else kind}"
         axes[0].plot(nus, [row[measure] / zero[measure] for _, row in points], "o-", label=kind)
         axes[1].plot(nus, [row["latent_error"] for _, row in points], "o-", label=kind)
-        axes[2].plot(nus, [row["delta_action_mean"] for _, row in points], "o-", label=kind)
+        axes[2].plot(nus, [row[third] for _, row in points], "o-", label=kind)
     axes[0].axhline(0.5, color="grey", linestyle=":", label="half of nu = 0")
     axes[1].axhline(zero["latent_error"], color="grey", linestyle=":", label="nu = 0")
+    if not moved:
+        axes[2].axhline(zero[third], color="grey", linestyle=":", label="nu = 0")
     titles = (
         "own distortion / its nu = 0 value (data)",
         "latent error |w_hat - w|",
-        "mean |a - a(nu=0)| over the latent box",
+        "mean |a - a(nu=0)| over the latent box" if moved else "prediction MSE (eq. 1)",
     )
     for axis, title in zip(axes, titles, strict=True):
         axis.set_xscale("log")
