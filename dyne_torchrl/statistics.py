@@ -41,14 +41,23 @@ def final_return(run: Run) -> float:
     return float(run.returns[-1])
 
 
+def complete_runs(runs: Sequence[Run], env: str) -> tuple[list[Run], list[Run]]:
+    """The runs of ``env`` that reached its longest run's last step, and the others (unfinished,
+    or shorter by design): scores over different spans of training are not comparable."""
+    mine = [run for run in runs if run.env == env]
+    last = max(int(run.steps[-1]) for run in mine)
+    return [r for r in mine if r.steps[-1] == last], [r for r in mine if r.steps[-1] != last]
+
+
 def scores_by_variant(
     runs: Sequence[Run], env: str, score=run_score
 ) -> dict[str, dict[int, float]]:
-    """``{variant: {seed: score}}`` for the runs of ``env``, variants in table order."""
+    """``{variant: {seed: score}}`` for the complete runs of ``env`` (:func:`complete_runs`),
+    variants in table order."""
     table: dict[str, dict[int, float]] = {}
-    for run in sorted(runs, key=lambda r: (variant_sort_key(r.variant), r.seed)):
-        if run.env == env:
-            table.setdefault(run.variant, {})[run.seed] = score(run)
+    complete, _ = complete_runs(runs, env)
+    for run in sorted(complete, key=lambda r: (variant_sort_key(r.variant), r.seed)):
+        table.setdefault(run.variant, {})[run.seed] = score(run)
     return table
 
 
@@ -164,6 +173,10 @@ def statistics_table(
         improvement = probability_of_improvement(scores, baseline, seed, reps)
         paired = paired_difference(scores, baseline, seed, reps)
         lines += ["", f"### {env_title(env)}", ""]
+        _, left_out = complete_runs(runs, env)
+        if left_out:
+            names = ", ".join(f"{r.variant} seed {r.seed} (to {r.steps[-1]})" for r in left_out)
+            lines += [f"Left out, shorter than the others: {names}.", ""]
         lines.append(
             f"| variant | n | score IQM | score mean | final return IQM | P(X > {baseline}) | "
             f"paired Δ score |"

@@ -93,3 +93,13 @@ def test_variants_away_from_the_paper_weights_say_so():
     ordered = sorted([acting, "TD3", "iso-log-TD3", "DynE-TD3"], key=variant_sort_key)
     assert ordered == ["TD3", "DynE-TD3", "iso-log-TD3", acting]
     assert np.isfinite(variant_sort_key("unknown")[0])
+
+
+def test_unfinished_runs_are_left_out_and_named(tmp_path):
+    for seed in range(2):
+        write_run(tmp_path, "reacher_vertical", "dyne_td3", seed, [-30.0, -10.0, -8.0])
+    write_run(tmp_path, "reacher_vertical", "dyne_td3", 0, [-30.0, -20.0], kind="iso")
+    runs = find_runs([tmp_path])
+    assert set(scores_by_variant(runs, "reacher_vertical")) == {"DynE-TD3"}
+    table = statistics_table(runs, reps=REPS)
+    assert "Left out, shorter than the others: iso-TD3 seed 0 (to 1000)." in table
