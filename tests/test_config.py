@@ -146,3 +146,10 @@ def test_the_script_refuses_before_making_anything(tmp_path, override, message):
     assert message in done.stderr
     assert not run_dir.exists() and not cache.exists()  # nothing made
     assert seconds < 60  # about 10 s here, imports included (a loose bound: shared CI machine)
+
+
+def test_every_registered_task_has_an_env_option():
+    from dyne_envs import TASKS
+
+    assert {path.stem for path in (ROOT / "conf" / "env").glob("*.yaml")} == set(TASKS)
+    assert _compose("env=reacher_push").env.name == "reacher_push"

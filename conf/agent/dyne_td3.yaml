@@ -1,25 +1,7 @@
 # DynE-TD3 (eq. 4-5): TD3 on whitened latent actions of the DynE decoder, k-step open-loop plans.
+# Every setting is TD3's (td3.yaml): the same agent, acting through the decoder.
 defaults:
-  - base_agent  # the typed schema (dyne_torchrl.config)
+  - td3
   - _self_
 
 name: dyne_td3
-hidden: [400, 300]
-lr_actor: 1.0e-3
-lr_critic: 1.0e-3
-batch_size: 100
-gamma: 0.99
-tau: 0.005
-policy_delay: 2          # actor and target updates every 2nd critic update
-exploration_noise: 0.1   # std, times max_e
-policy_noise: 0.2        # target policy smoothing std, times max_e / k
-noise_clip: 0.5          # in latent units, as the reference
-loss_function: l2        # the reference's MSE
-buffer_size: 1000000
-frames_per_batch: 100    # one episode a batch ...
-utd_ratio: 1.0           # ... then as many updates as it had steps (the reference's schedule)
-# The update step (SPEC §8): lean = the same maths written on plain tensors (about 1.8x faster
-# here); torchrl = TD3Loss + SoftUpdate on TensorDicts; auto = lean when the networks allow.
-update: auto
-compile: false           # torch.compile the lean update's losses (no gain on this 2-core CPU)
-cudagraphs: false        # CUDA only: record the lean update as CUDA graphs and replay them

@@ -1,16 +1,7 @@
 # iso-harmonic (seed eq. 13): Tr M, a smoothness penalty (a constant map minimizes it).
-# target: which map is regularized: decoder (eq. 10), encoder (eq. 8, on the encoder mean) or both.
-# Coefficients are the seed's Table 1 (nu_d, nu_e); sampling: data | mixup | box;
-# reduction: mean (the paper's E[.], the seed's code) | sum (x batch size, as DynE's own losses);
-# latent_metric: auto | whitened | raw (the latent space's metric; see README, isometry's scale).
+# Every other setting is none.yaml's (target, nu_d, nu_e, sampling, reduction, latent_metric).
 defaults:
-  - base_iso  # the typed schema (dyne_torchrl.config)
+  - none
   - _self_
 
 kind: harmonic
-target: decoder
-decoder_coeff: 1.0e-4
-encoder_coeff: 1.0e-3
-sampling: data
-reduction: mean
-latent_metric: auto

@@ -1,4 +1,4 @@
-# No isometric regularization: the DynE baseline.
+# No isometric regularization: the DynE baseline. The settings the iso kinds inherit:
 # target: which map is regularized: decoder (eq. 10), encoder (eq. 8, on the encoder mean) or both.
 # Coefficients are the seed's Table 1 (nu_d, nu_e); sampling: data | mixup | box;
 # reduction: mean (the paper's E[.], the seed's code) | sum (x batch size, as DynE's own losses);
