@@ -20,12 +20,13 @@ from torchrl.envs import TransformedEnv
 from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 
+from dyne_torchrl.data.plan_returns import STEPS_TO_NEXT_OBS, PlanReturns
 from dyne_torchrl.envs import OBSERVATION_KINDS, StateEncoderTransform, make_env
 from dyne_torchrl.lean_update import require_cuda
 from dyne_torchrl.modules.agents import PixelEncoder, make_actor, make_critic
 from dyne_torchrl.modules.plan import PlanExecutor, plan_primer
 from dyne_torchrl.modules.state_action import StateEncoder
-from dyne_torchrl.objectives.dyne_td3 import STEPS_TO_NEXT_OBS, DynETD3Loss, PlanReturns
+from dyne_torchrl.objectives.dyne_td3 import DynETD3Loss
 
 AGENTS = ("td3", "dyne_td3", "pixel_td3")
 EMBEDDINGS = ("default", "pixels")  # DynE from states; SA-DynE from pixels (SPEC §6)

@@ -22,10 +22,8 @@ from torch import Tensor
 from dyne_torchrl.modules.action_embedding import ActionDecoder
 from dyne_torchrl.objectives.geometry import (
     geometry_summary,
-    jacobian,
-    linear_stack,
-    linear_stack_jacobian,
 )
+from dyne_torchrl.objectives.jacobian import jacobian, linear_stack, linear_stack_jacobian
 
 #: Points of each sample (data windows, box points).
 SAMPLE_SIZE = 4096

@@ -36,10 +36,10 @@ from torchrl.objectives import TD3Loss
 from torchrl.objectives.utils import distance_loss
 
 from dyne_torchrl.modules.agents import Actor, Critic
-from dyne_torchrl.objectives.dyne_td3 import STEPS_TO_NEXT_OBS, _PlanStart
+from dyne_torchrl.objectives.dyne_td3 import STEPS_TO_NEXT_OBS, PlanStart
 
 # Modules that only route tensors between TensorDict entries (no maths of their own).
-_PLUMBING = (TensorDictModule, TensorDictSequential, nn.ModuleList, _PlanStart)
+_PLUMBING = (TensorDictModule, TensorDictSequential, nn.ModuleList, PlanStart)
 
 Layers = list[tuple[torch.Tensor, torch.Tensor]]
 

@@ -2,7 +2,7 @@
 
 from dyne_torchrl.objectives.decoder import DecoderLoss
 from dyne_torchrl.objectives.dyne import DynELoss
-from dyne_torchrl.objectives.dyne_td3 import DynETD3Loss, PlanReturns
+from dyne_torchrl.objectives.dyne_td3 import DynETD3Loss
 from dyne_torchrl.objectives.isometric import IsometricLoss
 from dyne_torchrl.objectives.state_action import StateActionDynELoss
 
@@ -11,6 +11,5 @@ __all__ = [
     "DynELoss",
     "DynETD3Loss",
     "IsometricLoss",
-    "PlanReturns",
     "StateActionDynELoss",
 ]

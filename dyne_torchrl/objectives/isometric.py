@@ -19,14 +19,12 @@ from dyne_torchrl.objectives.geometry import (
     iso_distortion,
     iso_harmonic_distortion,
     iso_log_distortion,
-    jacobian,
-    linear_stack,
-    linear_stack_jacobian,
     log_det,
     pullback_eigenvalues,
     pullback_matrix,
     relaxed_distortion,
 )
+from dyne_torchrl.objectives.jacobian import jacobian, linear_stack, linear_stack_jacobian
 
 Metric = Tensor | Callable[[Tensor], Tensor] | None
 
@@ -78,7 +76,7 @@ class IsometricLoss(LossModule):
     tensordict, so it can be summed with other losses computed on the same batch.
 
     When the map's module is a plain stack of ``nn.Linear`` and elementwise activations
-    (:func:`~dyne_torchrl.objectives.geometry.linear_stack`), ``J`` is propagated by hand
+    (:func:`~dyne_torchrl.objectives.jacobian.linear_stack`), ``J`` is propagated by hand
     together with the primal, one matmul per layer, in forward mode for ``dim X <= dim Y``
     and reverse mode otherwise; any other module goes through ``torch.func`` (``jacfwd`` or
     ``jacrev`` under ``vmap``), which ``fast_path=False`` forces. Both give the same values

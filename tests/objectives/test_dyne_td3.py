@@ -6,8 +6,9 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
 
+from dyne_torchrl.data.plan_returns import PlanReturns
 from dyne_torchrl.modules.agents import make_actor
-from dyne_torchrl.objectives.dyne_td3 import DynETD3Loss, PlanReturns
+from dyne_torchrl.objectives.dyne_td3 import DynETD3Loss
 
 K, GAMMA = 4, 0.5
 

@@ -15,14 +15,12 @@ from dyne_torchrl.objectives.geometry import (
     iso_distortion,
     iso_harmonic_distortion,
     iso_log_distortion,
-    jacobian,
-    linear_stack,
-    linear_stack_jacobian,
     log_det,
     pullback_eigenvalues,
     pullback_matrix,
     relaxed_distortion,
 )
+from dyne_torchrl.objectives.jacobian import jacobian, linear_stack, linear_stack_jacobian
 
 F64 = torch.float64
 
