@@ -1,8 +1,16 @@
-"""TorchRL glue for the reacher tasks: a natively batched env, the ``make_env`` factory and the
-transform that observes through a frozen SA-DynE state encoder."""
+"""TorchRL glue for the reacher tasks: a natively batched env, the ``make_env`` factory, the
+transform that observes through a frozen SA-DynE state encoder and the one that acts through
+DynE's decoder."""
 
+from dyne_torchrl.envs.action_sequence import ActionSequenceDecode
 from dyne_torchrl.envs.factory import OBSERVATION_KINDS, make_env
 from dyne_torchrl.envs.reacher import ReacherEnv
 from dyne_torchrl.envs.state_encoder import StateEncoderTransform
 
-__all__ = ["OBSERVATION_KINDS", "ReacherEnv", "StateEncoderTransform", "make_env"]
+__all__ = [
+    "OBSERVATION_KINDS",
+    "ActionSequenceDecode",
+    "ReacherEnv",
+    "StateEncoderTransform",
+    "make_env",
+]

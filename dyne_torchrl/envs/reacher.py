@@ -33,7 +33,9 @@ class ReacherEnv(EnvBase):
     ``[-1, 1]^nu``, ``reward``, ``step_count``, ``episode_reward``, and ``done``/``terminated``/
     ``truncated``: episodes end by truncation after ``max_episode_steps``, never by termination.
     Actions outside the box are used as given, like the reference: MuJoCo clamps the motor input,
-    the control cost sees the raw value.
+    the control cost sees the raw value. Partial steps (TorchRL's ``"_step"`` mask) advance only
+    the masked simulations, so ``MultiAction`` and
+    :class:`~dyne_torchrl.envs.ActionSequenceDecode` can stop an episode mid-sequence.
     """
 
     batch_locked = True
@@ -127,8 +129,10 @@ class ReacherEnv(EnvBase):
         state.xpos[i] = data.xpos
         state.site_xpos[i] = data.site_xpos
 
-    def _advance(self, action: np.ndarray) -> None:
+    def _advance(self, action: np.ndarray, active: np.ndarray) -> None:
         for i, data in enumerate(self._datas):
+            if not active[i]:
+                continue
             data.ctrl[:] = action[i]
             # dm_control's Physics.step for RK4 is mj_step followed by mj_step1 (so positions
             # and the camera match the new state); calling them directly saves ~18 us per step.
@@ -167,11 +171,20 @@ class ReacherEnv(EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = self._validated_action(tensordict.get("action"))
+        active = self._active(tensordict.get("_step", None))
         reward = self._task.reward(self._state, action).astype(np.float32)
-        self._advance(action)
-        self._step_count += 1
+        reward[~active] = 0.0
+        self._advance(action, active)
+        self._step_count += active
         self._episode_reward += reward
         return self._observe(reward)
+
+    def _active(self, partial: torch.Tensor | None) -> np.ndarray:
+        """Which simulations step: all, or those of TorchRL's ``"_step"`` partial-step mask.
+        The others keep their state and report it again with a zero reward."""
+        if partial is None:
+            return np.ones(self.num_envs, dtype=bool)
+        return partial.reshape(self.num_envs).cpu().numpy().astype(bool)
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         reset = None if tensordict is None else tensordict.get("_reset", None)
