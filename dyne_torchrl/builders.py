@@ -3,7 +3,9 @@ TorchRL object built from the Hydra config.
 
 The agent is ``cfg.agent.name``: ``td3`` (raw actions, Fujimoto et al.), ``dyne_td3`` (latent
 actions of a DynE decoder, eq. 4-5) or ``pixel_td3`` (TD3 with conv encoders on raw pixels). All
-share networks, noise, optimizers and schedule. From pixels (``obs=pixels``, SPEC §6), ``td3``
+share networks, noise, optimizers and schedule. ``dyne_sac`` (``sota_scripts/dyne_sac.py``) is
+TorchRL's SAC, unchanged, on the env with :class:`~dyne_torchrl.envs.ActionSequenceDecode`.
+From pixels (``obs=pixels``, SPEC §6), ``td3``
 and ``dyne_td3`` observe through the frozen state encoder of the pixel embedding
 (``embedding=pixels``): S-DynE-TD3 and SA-DynE-TD3.
 """
@@ -11,24 +13,48 @@ and ``dyne_td3`` observe through the frozen state encoder of the pixel embedding
 from __future__ import annotations
 
 import dataclasses
+import logging
+from pathlib import Path
 
 import torch
 from omegaconf import DictConfig
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import TransformedEnv
-from torchrl.modules import AdditiveGaussianModule
-from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
+from torchrl.modules import (
+    MLP,
+    AdditiveGaussianModule,
+    NormalParamExtractor,
+    ProbabilisticActor,
+    TanhNormal,
+    ValueOperator,
+)
+from torchrl.objectives import SACLoss, SoftUpdate, TD3Loss, ValueEstimators
 
 from dyne_torchrl.data.plan_returns import STEPS_TO_NEXT_OBS, PlanReturns
-from dyne_torchrl.envs import OBSERVATION_KINDS, StateEncoderTransform, make_env
+from dyne_torchrl.embedding_training import (
+    EmbeddingConfig,
+    embedding_figures,
+    train_or_load_embedding,
+)
+from dyne_torchrl.envs import (
+    OBSERVATION_KINDS,
+    ActionSequenceDecode,
+    StateEncoderTransform,
+    make_env,
+)
+from dyne_torchrl.envs.action_sequence import DISCOUNTED_REWARD, RAW_STEPS
 from dyne_torchrl.lean_update import require_cuda
 from dyne_torchrl.modules.agents import PixelEncoder, make_actor, make_critic
 from dyne_torchrl.modules.plan import PlanExecutor, plan_primer
 from dyne_torchrl.modules.state_action import StateEncoder
 from dyne_torchrl.objectives.dyne_td3 import DynETD3Loss
+from dyne_torchrl.pixel_embedding import PixelEmbeddingConfig, train_or_load_pixel_embedding
+
+log = logging.getLogger(__name__)
 
 AGENTS = ("td3", "dyne_td3", "pixel_td3")
+LATENT_AGENTS = ("dyne_td3", "dyne_sac")  # act through a DynE decoder
 EMBEDDINGS = ("default", "pixels")  # DynE from states; SA-DynE from pixels (SPEC §6)
 LATENT_KEY = "latent_action"
 PLAN_STEP_KEY = "plan_step"
@@ -75,6 +101,30 @@ def check_agent(cfg: DictConfig) -> str:
     if name == "pixel_td3" and obs != "pixels":
         raise ValueError("agent=pixel_td3 is TD3 on raw pixels: add obs=pixels.")
     return name
+
+
+def make_embedding(cfg: DictConfig, agent: str, device: torch.device, run_dir: Path):
+    """``(decoder, state_encoder, geometry)`` of the run's embedding, trained once per config
+    and cached in ``cfg.cache_dir``; the parts ``agent`` does not use are None.
+
+    From states, DynE's decoder (latent-action agents only). From pixels, SA-DynE's frozen state
+    encoder, which every env observes through (S-DynE-TD3, SA-DynE-TD3; its per-epoch
+    reconstruction PNGs go to ``run_dir/renders``), and its decoder for latent-action agents.
+    ``pixel_td3`` needs none. ``geometry``: the embedding's figures for the dashboard.
+    """
+    latent = agent in LATENT_AGENTS
+    if cfg.obs.name == "pixels" and agent != "pixel_td3":
+        embedding = train_or_load_pixel_embedding(
+            PixelEmbeddingConfig.from_hydra(cfg), cfg.cache_dir, device, run_dir / "renders"
+        )
+        log.info("SA-DynE embedding: %s, decoder: %s", embedding.model_dir, embedding.decoder_dir)
+        decoder = frozen(embedding.decoder) if latent else None
+        geometry = embedding_figures(embedding.geometry) if latent else {}
+        return decoder, embedding.model.state_encoder, geometry
+    if latent:
+        embedding = train_or_load_embedding(EmbeddingConfig.from_hydra(cfg), cfg.cache_dir, device)
+        return frozen(embedding.decoder), None, embedding_figures(embedding.geometry)
+    return None, None, {}
 
 
 def make_rl_env(
@@ -127,6 +177,78 @@ def make_rl_env(
         # Last: the plan state is carried by the env, after every observation transform.
         env.append_transform(plan_primer(decoder.k, decoder.embed_dim, decoder.action_dim))
     return env
+
+
+def make_latent_env(
+    cfg: DictConfig,
+    decoder,
+    num_envs: int | None = None,
+    seed: int = 0,
+    device=None,
+    state_encoder: StateEncoder | None = None,
+) -> TransformedEnv:
+    """The env of :func:`make_rl_env` acting through ``decoder``: its actions are DynE latents,
+    each executed as ``k`` raw steps (:class:`~dyne_torchrl.envs.ActionSequenceDecode`, with the
+    discounted reward of ``cfg.agent.gamma`` per raw step)."""
+    env = make_rl_env(cfg, None, num_envs, seed, device, state_encoder)
+    env.append_transform(ActionSequenceDecode(decoder, gamma=cfg.agent.gamma))
+    return env
+
+
+SAC_TARGETS = ("semi_mdp", "latent")
+
+
+def make_sac(cfg: DictConfig, env: TransformedEnv) -> tuple[SACLoss, ProbabilisticActor]:
+    """TorchRL's SAC (Haarnoja et al. 2018) on ``env``'s latent actions: a tanh-Gaussian actor
+    on the latent box, two Q networks, the entropy weight learnt towards ``-d``; TD(0) targets.
+
+    ``cfg.agent.target``: ``semi_mdp`` (default) bootstraps the exact k-step target
+    ``sum_j gamma^j r_j + gamma^n Q(s', a')`` from the transform's ``discounted_reward`` and
+    ``raw_steps``; ``latent`` treats latent steps as plain MDP steps, ``sum_j r_j +
+    gamma^k Q(s', a')``.
+    """
+    agent = cfg.agent
+    if agent.target not in SAC_TARGETS:
+        raise ValueError(
+            f"Unknown agent.target {agent.target!r}. Valid values: {', '.join(SAC_TARGETS)}."
+        )
+    spec = env.action_spec
+    observation_dim = env.observation_spec["observation"].shape[-1]
+    latent_dim = spec.shape[-1]
+    hidden = list(agent.hidden)
+    actor_net = torch.nn.Sequential(
+        MLP(in_features=observation_dim, out_features=2 * latent_dim, num_cells=hidden),
+        NormalParamExtractor(),
+    )
+    actor = ProbabilisticActor(
+        TensorDictModule(actor_net, in_keys=["observation"], out_keys=["loc", "scale"]),
+        in_keys=["loc", "scale"],
+        spec=spec,
+        distribution_class=TanhNormal,
+        distribution_kwargs={"low": spec.space.low, "high": spec.space.high},
+        return_log_prob=False,
+    )
+    qvalue = ValueOperator(
+        MLP(in_features=observation_dim + latent_dim, out_features=1, num_cells=hidden),
+        in_keys=["observation", "action"],
+    )
+    loss = SACLoss(
+        actor,
+        qvalue,
+        num_qvalue_nets=2,
+        loss_function="l2",
+        alpha_init=agent.alpha_init,
+        action_spec=spec,
+        delay_qvalue=True,
+    )
+    k = env.transform[-1].k
+    if agent.target == "semi_mdp":
+        loss.make_value_estimator(ValueEstimators.TD0, gamma=agent.gamma)
+        loss.set_keys(reward=DISCOUNTED_REWARD)
+        loss.value_estimator.set_keys(steps_to_next_obs=("next", RAW_STEPS))
+    else:
+        loss.make_value_estimator(ValueEstimators.TD0, gamma=agent.gamma**k)
+    return loss, actor
 
 
 @dataclasses.dataclass

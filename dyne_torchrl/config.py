@@ -201,6 +201,36 @@ class ConfigSchema(EmbeddingJobSchema):
 
 
 @dataclass
+class SacAgentSchema:
+    """``dyne_sac.yaml``'s ``agent``: TorchRL's SAC on DynE latents (``builders.make_sac``)."""
+
+    name: str = choice("dyne_sac", "dyne_sac")
+    hidden: list[int] = field(default_factory=lambda: [256, 256])
+    lr: float = positive(3e-4)
+    batch_size: int = positive(256)
+    gamma: float = number(0.99, low=0)  # per raw step
+    tau: float = positive(0.005)
+    alpha_init: float = positive(1.0)
+    buffer_size: int = positive(1_000_000)
+    frames_per_batch: int = positive(25)  # latent steps
+    init_random_steps: int = non_negative(1000)  # raw steps
+    utd_ratio: float = non_negative(1.0)  # updates per raw step
+    target: str = choice("semi_mdp", "semi_mdp", "latent")
+
+
+@dataclass
+class SacConfigSchema(EmbeddingJobSchema):
+    """``dyne_sac.yaml``: SAC through ``envs.ActionSequenceDecode``."""
+
+    agent: SacAgentSchema = field(default_factory=SacAgentSchema)
+    device: str = "auto"
+    total_steps: int = positive(25_000)  # raw env steps
+    eval_every: int = positive(1000)
+    eval_episodes: int = positive(10)
+    resume: bool = False
+
+
+@dataclass
 class GeometryJobSchema(_JobSchema):
     """``geometry.yaml``: the ν sweep of the geometry."""
 
@@ -220,6 +250,7 @@ def register_configs() -> None:
     store.store(name="base_config", node=ConfigSchema)
     store.store(name="base_embedding_job", node=EmbeddingJobSchema)
     store.store(name="base_geometry_job", node=GeometryJobSchema)
+    store.store(name="base_sac_config", node=SacConfigSchema)
     for group, schema in (
         ("env", EnvSchema),
         ("obs", ObsSchema),
@@ -247,7 +278,11 @@ def _schema_fields(node: Any, root: bool = False) -> dict[str, Any]:
     if not root:
         return {}
     # A root merged with Hydra's own node loses its type: its keys are those of the jobs.
-    return {item.name: item for job in (GeometryJobSchema, ConfigSchema) for item in fields(job)}
+    return {
+        item.name: item
+        for job in (GeometryJobSchema, SacConfigSchema, ConfigSchema)
+        for item in fields(job)
+    }
 
 
 def check_config(cfg: DictConfig) -> None:

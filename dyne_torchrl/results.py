@@ -14,7 +14,7 @@ import itertools
 import os
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +36,7 @@ TARGET_NAMES = {"decoder": "", "both": "-enc", "encoder": "-enc-only"}
 VARIANTS = (
     "TD3",
     "DynE-TD3",
+    "DynE-SAC",
     *(
         f"{iso}{target}-TD3"
         for target, iso in itertools.product(TARGET_NAMES.values(), ISO_NAMES.values())
@@ -117,16 +118,17 @@ def variant_sort_key(variant: str) -> tuple[int, str]:
 def _base_variant_name(agent: str, iso_kind: str | None, iso_target: str) -> str:
     if agent == "td3":
         return "TD3"  # raw actions: the iso group does not apply
-    if agent != "dyne_td3":
-        raise ResultsError(f"Unknown agent {agent!r}; expected td3 or dyne_td3.")
+    algorithm = {"dyne_td3": "TD3", "dyne_sac": "SAC"}.get(agent)
+    if algorithm is None:
+        raise ResultsError(f"Unknown agent {agent!r}; expected td3, dyne_td3 or dyne_sac.")
     if iso_kind is None:
-        return "DynE-TD3"
+        return f"DynE-{algorithm}"
     if iso_kind not in ISO_NAMES or iso_target not in TARGET_NAMES:
         raise ResultsError(
             f"Unknown iso.kind {iso_kind!r} or iso.target {iso_target!r}; expected one of "
             f"{sorted(ISO_NAMES)} and one of {sorted(TARGET_NAMES)}."
         )
-    return f"{ISO_NAMES[iso_kind]}{TARGET_NAMES[iso_target]}-TD3"
+    return f"{ISO_NAMES[iso_kind]}{TARGET_NAMES[iso_target]}-{algorithm}"
 
 
 def env_title(env: str) -> str:
@@ -187,6 +189,12 @@ def read_run(eval_file: Path) -> Run:
             "run or run it again."
         )
     return Run(run_dir, env, variant, int(seed), history[:, 0].astype(int), history[:, 1])
+
+
+def truncated(run: Run, until: int) -> Run:
+    """``run`` with its evaluations at or before step ``until`` only."""
+    keep = run.steps <= until
+    return replace(run, steps=run.steps[keep], returns=run.returns[keep])
 
 
 def find_runs(sweep_dirs: Iterable[str | os.PathLike]) -> list[Run]:
@@ -340,21 +348,27 @@ def summarize(
     name: str = "curves",
     baseline: str = "DynE-TD3",
     reps: int | None = None,
+    until: int | None = None,
 ) -> tuple[Path, Path]:
     """Plot the runs under ``sweep_dirs`` to ``<out_dir>/<name>.png``, their performance
     profiles to ``<name>-profiles.png``, and tabulate them in ``<out_dir>/<name>.md`` (the
     curves at ``steps``, then rliable's aggregate statistics against ``baseline``, see
     :mod:`dyne_torchrl.statistics`, ``reps`` bootstrap resamples, default its ``REPS``);
-    return the curves' PNG and the table's path."""
+    return the curves' PNG and the table's path. ``until``: only the evaluations at or before
+    that step count, so that runs of different lengths compare over a common span."""
     from dyne_torchrl.statistics import REPS, plot_performance_profiles, statistics_table
 
     reps = REPS if reps is None else reps
     runs = find_runs(sweep_dirs)
+    if until is not None:
+        runs = [truncated(run, until) for run in runs]
+        runs = [run for run in runs if len(run.steps)]
     curves = learning_curves(runs)
     png = plot_curves(curves, Path(out_dir) / f"{name}.png")
     profiles = plot_performance_profiles(runs, Path(out_dir) / f"{name}-profiles.png", reps)
     table = Path(out_dir) / f"{name}.md"
-    header = f"![learning curves]({png.name})\n\n{len(runs)} runs.\n\n"
+    span = "" if until is None else f", evaluations up to step {until}"
+    header = f"![learning curves]({png.name})\n\n{len(runs)} runs{span}.\n\n"
     stats = f"\n## Aggregate statistics\n\n![performance profiles]({profiles.name})\n\n"
     table.write_text(
         header + markdown_table(curves, steps) + stats + statistics_table(runs, baseline, reps=reps)

@@ -22,6 +22,12 @@ LOGGERS = ("csv", "wandb", "tensorboard")
 UPDATES = ("auto", "lean", "torchrl")
 
 
+EVAL_SEED = 10_000
+"""Evaluation episodes use their own seeds, ``EVAL_SEED + step`` at each evaluation step: every
+run (any variant, seed or script) is evaluated on the same episodes at a step, so comparisons
+are paired."""
+
+
 def configure_torch() -> None:
     """Process-wide settings the scripts run with.
 

@@ -31,8 +31,8 @@ from tqdm import tqdm
 
 from dyne_torchrl.builders import (
     check_agent,
-    frozen,
     make_agent,
+    make_embedding,
     make_optimizers,
     make_replay_buffer,
     make_rl_env,
@@ -40,13 +40,8 @@ from dyne_torchrl.builders import (
 )
 from dyne_torchrl.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint
 from dyne_torchrl.config import check_config, warn_ignored_settings
-from dyne_torchrl.embedding_training import (
-    EmbeddingConfig,
-    embedding_figures,
-    train_or_load_embedding,
-)
-from dyne_torchrl.pixel_embedding import PixelEmbeddingConfig, train_or_load_pixel_embedding
 from dyne_torchrl.training import (
+    EVAL_SEED,
     PhaseTimer,
     check_finite,
     close_logger,
@@ -59,7 +54,6 @@ from dyne_torchrl.training import (
 )
 
 log = logging.getLogger("dyne_td3")
-EVAL_SEED = 10_000  # evaluation episodes use their own seeds, fixed per evaluation step
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base=None)
@@ -86,25 +80,8 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
     torch.manual_seed(cfg.seed)
     timings = {}
 
-    # The embedding, trained once per config and cached: from states, DynE's decoder (DynE-TD3
-    # only); from pixels, SA-DynE's frozen state encoder, which every env observes through
-    # (S-DynE-TD3, SA-DynE-TD3), and its decoder (SA-DynE-TD3). pixel_td3 needs none.
     start = time.perf_counter()
-    decoder = state_encoder = None
-    geometry: dict[str, float] = {}
-    if cfg.obs.name == "pixels" and agent_name != "pixel_td3":
-        embedding = train_or_load_pixel_embedding(
-            PixelEmbeddingConfig.from_hydra(cfg), cfg.cache_dir, device, run_dir / "renders"
-        )
-        log.info("SA-DynE embedding: %s, decoder: %s", embedding.model_dir, embedding.decoder_dir)
-        state_encoder = embedding.model.state_encoder
-        if agent_name == "dyne_td3":
-            decoder = frozen(embedding.decoder)
-            geometry = embedding_figures(embedding.geometry)
-    elif agent_name == "dyne_td3":
-        embedding = train_or_load_embedding(EmbeddingConfig.from_hydra(cfg), cfg.cache_dir, device)
-        decoder = frozen(embedding.decoder)
-        geometry = embedding_figures(embedding.geometry)
+    decoder, state_encoder, geometry = make_embedding(cfg, agent_name, device, run_dir)
     timings["time/embedding_s"] = time.perf_counter() - start
 
     train_env = make_rl_env(cfg, decoder, seed=cfg.seed, state_encoder=state_encoder)

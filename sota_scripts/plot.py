@@ -5,7 +5,9 @@
 
 Every run under the sweep directories (a directory with ``eval.csv`` and ``.hydra/config.yaml``)
 counts once; runs are grouped by environment and variant (TD3, DynE-TD3, iso-TD3, iso-log-TD3,
-iso-harmonic-TD3, relaxed-TD3, and ``-enc`` for ``iso.target=both``). Writes ``<name>.png`` (mean
+iso-harmonic-TD3, relaxed-TD3, and ``-enc`` for ``iso.target=both``; DynE-SAC from
+``dyne_sac.py``). ``--until STEP`` keeps the evaluations up to STEP (e.g. 25k-step DynE-SAC runs
+beside 50k-step DynE-TD3 runs). Writes ``<name>.png`` (mean
 and 95% percentile bootstrap over seeds, one panel per environment) and ``<name>.md`` (the table at
 ``--steps``, then rliable's IQM, mean and P(X > ``--baseline``) of each variant's score, its mean
 return over the run; see :mod:`dyne_torchrl.statistics`) and ``<name>-profiles.png`` (performance
@@ -44,6 +46,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--reps", type=int, default=2000, help="bootstrap resamples (default: %(default)s)"
     )
+    parser.add_argument(
+        "--until",
+        type=lambda text: int(float(text)),
+        help="count only evaluations at or before this step (compare runs of different lengths)",
+    )
     args = parser.parse_args(argv)
     try:
         png, table = summarize(
@@ -53,6 +60,7 @@ def main(argv: list[str] | None = None) -> None:
             args.name,
             baseline=args.baseline,
             reps=args.reps,
+            until=args.until,
         )
     except ResultsError as err:
         raise SystemExit(f"error: {err}") from err
