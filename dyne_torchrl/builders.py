@@ -48,6 +48,7 @@ from dyne_torchrl.lean_update import require_cuda
 from dyne_torchrl.modules.agents import PixelEncoder, make_actor, make_critic
 from dyne_torchrl.modules.plan import PlanExecutor, plan_primer
 from dyne_torchrl.modules.state_action import StateEncoder
+from dyne_torchrl.modules.warmup import UniformActor, Warmup
 from dyne_torchrl.objectives.dyne_td3 import DynETD3Loss
 from dyne_torchrl.pixel_embedding import PixelEmbeddingConfig, train_or_load_pixel_embedding
 
@@ -315,6 +316,7 @@ def make_agent(cfg: DictConfig, env: TransformedEnv, decoder=None) -> Agent:
         )
         policy = actor
         exploration = TensorDictSequential(actor, noise)
+        random_policy = UniformActor(action_dim, 1.0, obs_key, "action")
         plan_returns, stored = None, (obs_key, "action", *next_keys)
     else:
         if decoder is None:
@@ -342,8 +344,12 @@ def make_agent(cfg: DictConfig, env: TransformedEnv, decoder=None) -> Agent:
             actor, decoder, agent_cfg.exploration_noise * max_latent, max_latent
         )
         policy = exploration
+        uniform = UniformActor(latent_dim, max_latent, "observation", LATENT_KEY)
+        random_policy = PlanExecutor(uniform, decoder, 0.0, max_latent)
         plan_returns = PlanReturns(decoder.k, agent_cfg.gamma, plan_step_key=PLAN_STEP_KEY)
         stored = ("observation", LATENT_KEY, PLAN_STEP_KEY, STEPS_TO_NEXT_OBS, *next_keys)
+    if agent_cfg.init_random_steps:
+        exploration = Warmup(exploration, random_policy)  # dyne_td3.py sets .random
     target_updater = SoftUpdate(loss, tau=agent_cfg.tau)
     return Agent(loss, exploration, policy, target_updater, plan_returns, stored)
 

@@ -58,7 +58,14 @@ def non_negative(default: Any = MISSING) -> Any:
 class EnvSchema:
     """``env``: a task of :mod:`dyne_envs` and its budget."""
 
-    name: str = choice("reacher_vertical", "reacher_vertical", "reacher_turn", "reacher_push")
+    name: str = choice(
+        "reacher_vertical",
+        "reacher_vertical",
+        "reacher_turn",
+        "reacher_push",
+        "halfcheetah",
+        "hopper",
+    )
     max_episode_steps: int = positive(100)
     total_steps: int = positive(50_000)  # raw env steps
 
@@ -91,6 +98,7 @@ class AgentSchema:
     buffer_size: int = positive(1_000_000)
     frames_per_batch: int = positive(100)
     utd_ratio: float = non_negative(1.0)
+    init_random_steps: int = non_negative(0)  # raw steps of uniform actions, no updates
     update: str = choice("auto", "auto", "lean", "torchrl")
     compile: bool = False
     cudagraphs: bool = False

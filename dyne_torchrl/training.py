@@ -155,10 +155,17 @@ def check_finite(metrics: dict[str, float], step: int) -> None:
 
 @torch.no_grad()
 def evaluate(policy, env, max_steps: int) -> float:
-    """Mean return of one deterministic episode in each of ``env``'s batched copies."""
+    """Mean return of the first deterministic episode of each of ``env``'s batched copies (an
+    episode that terminates early, e.g. Hopper falling, counts until there; the copies go on
+    into new episodes until the slowest ends or ``max_steps``)."""
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         rollout = env.rollout(max_steps, policy, break_when_any_done=False)
-    return float(rollout["next", "episode_reward"][..., -1, :].mean())
+    done = rollout["next", "done"].squeeze(-1)
+    returns = rollout["next", "episode_reward"].squeeze(-1)
+    # The first done step of each copy; the last step for a copy whose episode did not end.
+    last = torch.full_like(done[..., 0], done.shape[-1] - 1, dtype=torch.long)
+    first = torch.where(done.any(-1), done.long().argmax(-1), last)
+    return float(returns.gather(-1, first[..., None]).mean())
 
 
 def run_group(cfg: DictConfig) -> str:

@@ -40,6 +40,7 @@ from dyne_torchrl.builders import (
 )
 from dyne_torchrl.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint
 from dyne_torchrl.config import check_config, warn_ignored_settings
+from dyne_torchrl.modules.warmup import Warmup
 from dyne_torchrl.training import (
     EVAL_SEED,
     PhaseTimer,
@@ -154,6 +155,9 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
             # executor carries its own): nothing to append to the env.
             auto_register_policy_transforms=False,
         )
+        warmup = cfg.agent.init_random_steps
+        if isinstance(agent.exploration_policy, Warmup):
+            agent.exploration_policy.random = steps < warmup
         progress = tqdm(total=cfg.total_steps, initial=steps, desc=agent_name, unit="step")
         start, start_steps = time.perf_counter(), steps
         phases = PhaseTimer()
@@ -169,7 +173,9 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
                 replay_buffer.extend(stored.reshape(-1).select(*agent.stored_keys))
             phases.lap("store")
             out = {}
-            for _ in range(int(batch.numel() * cfg.agent.utd_ratio)):
+            if isinstance(agent.exploration_policy, Warmup):
+                agent.exploration_policy.random = steps < warmup  # for the next batch
+            for _ in range(int(batch.numel() * cfg.agent.utd_ratio) if steps > warmup else 0):
                 if len(replay_buffer) < cfg.agent.batch_size:
                     break
                 out = update(sample(), updates)  # the storage is on `device`

@@ -20,6 +20,7 @@ loss_function: l2        # the reference's MSE
 buffer_size: 1000000
 frames_per_batch: 100    # one episode a batch ...
 utd_ratio: 1.0           # ... then as many updates as it had steps (the reference's schedule)
+init_random_steps: 0     # uniform actions (latents) and no updates first: none in the reference
 # The update step (SPEC §8): lean = the same maths written on plain tensors (about 1.8x faster
 # here); torchrl = TD3Loss + SoftUpdate on TensorDicts; auto = lean when the networks allow.
 update: auto

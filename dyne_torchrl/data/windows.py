@@ -29,7 +29,7 @@ from tensordict import TensorDict
 from tqdm import tqdm
 
 from dyne_torchrl.artifacts import build_or_load
-from dyne_torchrl.envs import make_env
+from dyne_torchrl.envs import GYM_TASKS, make_env
 
 #: Bump when the generation or storage format changes, so that old caches are not reused.
 FORMAT_VERSION = 1
@@ -79,22 +79,24 @@ def generate_windows(
 ) -> TensorDict:
     """Rolls ``task`` with uniform random actions and returns the raw windows.
 
-    Episodes are rolled ``num_envs`` at a time (a batched env), each from a fresh reset, for
-    exactly ``episode_steps`` steps. The env and the action draws are seeded from ``seed``
-    inside a forked RNG, so the result depends on the arguments only and the caller's global
-    RNG is left untouched.
+    Episodes are rolled ``num_envs`` at a time (a batched env), ``episode_steps`` steps a round.
+    An episode that ends earlier (Hopper terminates) is cut there and a new one starts; windows
+    never cross an episode end (the last ``length mod k`` steps of each episode are dropped). The
+    env and the action draws are seeded from ``seed`` inside a forked RNG, so the result depends
+    on the arguments only and the caller's global RNG is left untouched.
 
     Returns:
         a TensorDict of batch size ``[size]`` with ``"action_sequence"`` ``(k, A)`` and
-        ``"state"`` ``(k + 1, D)`` (raw ``qpos ++ qvel``).
+        ``"state"`` ``(k + 1, D)``: raw ``qpos ++ qvel`` for the reacher tasks, the observation
+        for gymnasium's (:mod:`dyne_torchrl.envs.gym_tasks`).
     """
     per_episode = episode_steps // k
     if per_episode == 0:
         raise ValueError(f"k={k} is longer than an episode ({episode_steps} steps).")
-    episodes = math.ceil(size / per_episode)
-    num_envs = min(num_envs, episodes)
-    rounds = math.ceil(episodes / num_envs)
-    states, actions = [], []
+    gym = task in GYM_TASKS
+    state_key = "observation" if gym else "physics_state"
+    num_envs = min(num_envs, math.ceil(size / per_episode))
+    states, actions, count = [], [], 0
     with (
         torch.random.fork_rng(devices=[]),
         tqdm(total=size, desc=f"{task} windows", unit="window") as progress,
@@ -105,30 +107,42 @@ def generate_windows(
             obs="state",
             num_envs=num_envs,
             seed=seed,
-            physics_state=True,
+            physics_state=not gym,
             max_episode_steps=episode_steps,
         )
         try:
-            for _ in range(rounds):
+            while count < size:
+                # Ended episodes are reset inside the rollout: the next row starts a new one.
                 rollout = env.rollout(episode_steps, break_when_any_done=False)
-                if rollout["next", "done"][:, :-1].any():
-                    raise RuntimeError(
-                        f"{task} ended an episode before {episode_steps} steps: windows would "
-                        "straddle a reset. Set episode_steps to the task's episode length."
-                    )
-                episode_states = torch.cat(
-                    [rollout["physics_state"], rollout["next", "physics_state"][:, -1:]], dim=1
-                )
-                window_states, window_actions = cut_windows(episode_states, rollout["action"], k)
-                states.append(window_states)
-                actions.append(window_actions)
-                progress.update(min(window_states.shape[0], size - progress.n))
+                for row in rollout.unbind(0):
+                    for first, last in episode_spans(row["next", "done"].reshape(-1)):
+                        if last - first < k:
+                            continue  # too short for one window
+                        episode_states = torch.cat(
+                            [row[state_key][first:last], row["next", state_key][last - 1 : last]]
+                        )
+                        window_states, window_actions = cut_windows(
+                            episode_states[None], row["action"][None, first:last], k
+                        )
+                        states.append(window_states)
+                        actions.append(window_actions)
+                        count += window_states.shape[0]
+                progress.update(min(count, size) - progress.n)
         finally:
             env.close()
     return TensorDict(
         {"action_sequence": torch.cat(actions)[:size], "state": torch.cat(states)[:size]},
         batch_size=[size],
     )
+
+
+def episode_spans(done: torch.Tensor) -> list[tuple[int, int]]:
+    """``[first, last)`` step ranges of the episodes in one env's rollout (``done`` per step);
+    the last span may be an unfinished episode."""
+    ends = (torch.nonzero(done).flatten() + 1).tolist()
+    if not ends or ends[-1] != done.numel():
+        ends.append(done.numel())
+    return list(zip([0, *ends[:-1]], ends, strict=True))
 
 
 def whiten_windows(raw: TensorDict) -> TensorDict:

@@ -4,10 +4,12 @@ DynE's decoder."""
 
 from dyne_torchrl.envs.action_sequence import ActionSequenceDecode
 from dyne_torchrl.envs.factory import OBSERVATION_KINDS, make_env
+from dyne_torchrl.envs.gym_tasks import GYM_TASKS
 from dyne_torchrl.envs.reacher import ReacherEnv
 from dyne_torchrl.envs.state_encoder import StateEncoderTransform
 
 __all__ = [
+    "GYM_TASKS",
     "OBSERVATION_KINDS",
     "ActionSequenceDecode",
     "ReacherEnv",

@@ -5,6 +5,7 @@ from __future__ import annotations
 from torchrl.envs import CatFrames, Compose, TransformedEnv
 
 from dyne_envs.base import EPISODE_STEPS
+from dyne_torchrl.envs.gym_tasks import GYM_TASKS, make_gym_env
 from dyne_torchrl.envs.reacher import ReacherEnv
 
 OBSERVATION_KINDS = ("state", "pixels")
@@ -30,9 +31,19 @@ def make_env(
     - always: ``step_count`` with truncation after ``max_episode_steps`` (never termination) and
       ``episode_reward``, kept by the base env with the semantics of TorchRL's ``StepCounter`` and
       ``RewardSum``.
+
+    ``task`` may also be a gymnasium MuJoCo task of :data:`~dyne_torchrl.envs.gym_tasks.GYM_TASKS`
+    (``halfcheetah``, ``hopper``; from states only), with the same keys; Hopper terminates.
     """
     if obs not in OBSERVATION_KINDS:
         raise ValueError(f"Unknown obs {obs!r}. Valid values: {', '.join(OBSERVATION_KINDS)}.")
+    if task in GYM_TASKS:
+        if obs != "state" or physics_state:
+            raise ValueError(
+                f"{task} runs from states only (obs=state): gymnasium's MuJoCo tasks have no "
+                "pixel or physics-state observation here."
+            )
+        return make_gym_env(task, num_envs, seed, device, max_episode_steps)
     base = ReacherEnv(
         task,
         num_envs=num_envs,
