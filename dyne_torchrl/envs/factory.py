@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from torchrl.envs import CatFrames, Compose, TransformedEnv
 
+from dyne_envs import TASKS
 from dyne_envs.base import EPISODE_STEPS
 from dyne_torchrl.envs.gym_tasks import GYM_TASKS, make_gym_env
 from dyne_torchrl.envs.reacher import ReacherEnv
@@ -37,6 +38,9 @@ def make_env(
     """
     if obs not in OBSERVATION_KINDS:
         raise ValueError(f"Unknown obs {obs!r}. Valid values: {', '.join(OBSERVATION_KINDS)}.")
+    if task not in GYM_TASKS and task not in TASKS:
+        valid = ", ".join(sorted([*TASKS, *GYM_TASKS]))
+        raise ValueError(f"Unknown task {task!r}. Valid tasks: {valid}.")
     if task in GYM_TASKS:
         if obs != "state" or physics_state:
             raise ValueError(

@@ -11,10 +11,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from hydra import compose, initialize_config_dir
 from hydra.errors import HydraException
 
-from dyne_torchrl.checkpoint import read_eval_log
+from dyne_torchrl.builders import make_replay_buffer
+from dyne_torchrl.checkpoint import load_checkpoint, read_eval_log
+from dyne_torchrl.embedding_training import EmbeddingConfig, train_or_load_embedding
 
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "sota_scripts" / "dyne_td3.py"
@@ -135,3 +138,26 @@ def test_sigkill_then_resume_continues_the_eval_log(tmp_path):
     subprocess.run([*command, "resume=true"], check=True, capture_output=True)
     steps = [step for step, _ in read_eval_log(tmp_path)]
     assert steps == list(range(0, 700, 100))  # no gap, no duplicate
+
+
+@pytest.mark.parametrize(
+    "overrides", [["env=hopper", "agent=dyne_td3"], ["env=halfcheetah", "agent=td3"]]
+)
+def test_gym_tasks_run_the_whole_pipeline_after_a_random_warmup(overrides, tmp_path, cache_dir):
+    # 100-step episodes keep the evaluations short; the warm-up is the first 100 raw steps.
+    tiny = ["env.max_episode_steps=100", "agent.init_random_steps=100", "agent.batch_size=64"]
+    cfg = _config([*overrides, *tiny, *TINY_AGENT, *TINY_EMBEDDING, f"cache_dir={cache_dir}"])
+    assert tuple(cfg.agent.hidden) == (256, 256)  # the env option's TD3 MuJoCo settings
+    _script().run(cfg, tmp_path)
+    assert [step for step, _ in read_eval_log(tmp_path)] == [0, 100, 200]
+    buffer = make_replay_buffer(cfg, torch.device("cpu"))
+    state = load_checkpoint(tmp_path, buffer, torch.device("cpu"))
+    assert state["updates"] == 100  # none during the warm-up batch, 100 after it
+    key = "action" if cfg.agent.name == "td3" else "latent_action"
+    warm = buffer.storage[:100][key]
+    bound = 1.0  # uniform in the box: std bound / sqrt(3), well above the untrained actor's
+    if key == "latent_action":  # the latent box of the run's decoder; plans as usual
+        config = EmbeddingConfig.from_hydra(cfg)
+        bound = float(train_or_load_embedding(config, cache_dir).decoder.max_embedding)
+        assert set(buffer.storage[:100]["plan_step"].flatten().tolist()) == {0, 1, 2, 3}
+    assert warm.std() > 0.45 * bound and warm.abs().max() <= bound
