@@ -64,6 +64,45 @@ def save_checkpoint(run_dir: Path, state: dict[str, Any], replay_buffer) -> None
     _drop_unneeded_chunks(run_dir, state["replay_written"], replay_buffer.storage.max_size)
 
 
+def refuse_overwrite(run_dir: Path, resume: bool) -> None:
+    """Refuse to start over a run that already has a checkpoint, unless it resumes."""
+    if not resume and any(
+        (Path(run_dir) / name).exists() for name in (CHECKPOINT, f"{CHECKPOINT}.old")
+    ):
+        raise FileExistsError(
+            f"{run_dir} already holds a checkpoint. Pass resume=true to continue that run, or "
+            "choose another directory with hydra.run.dir=..."
+        )
+
+
+def training_state(
+    modules: dict[str, Any], history: list[tuple[int, float]], **counters: int
+) -> dict[str, Any]:
+    """What a run checkpoints: each of ``modules``' ``state_dict`` under its name (networks,
+    optimizers), the CPU and CUDA RNG states, ``counters`` (steps, updates, ...) and the
+    evaluation history."""
+    return {
+        **{name: module.state_dict() for name, module in modules.items()},
+        "rng": torch.get_rng_state(),
+        "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None,
+        **counters,
+        "eval_history": history,
+    }
+
+
+def restore_training_state(
+    state: dict[str, Any], modules: dict[str, Any]
+) -> list[tuple[int, float]]:
+    """Load :func:`training_state`'s ``modules`` and RNG states back; return the history."""
+    for name, module in modules.items():
+        module.load_state_dict(state[name])
+    # The checkpoint is read onto the run's device; RNG states must be CPU byte tensors.
+    torch.set_rng_state(state["rng"].cpu())
+    if state.get("cuda_rng") is not None and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all([rng.cpu() for rng in state["cuda_rng"]])
+    return [(int(step), float(value)) for step, value in state["eval_history"]]
+
+
 def _checkpoint_path(run_dir: Path) -> Path | None:
     for path in (run_dir / CHECKPOINT, run_dir / f"{CHECKPOINT}.old"):
         if (path / "state.pt").exists():

@@ -34,7 +34,13 @@ from dyne_torchrl.builders import (
     make_sac,
     resolve_device,
 )
-from dyne_torchrl.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint
+from dyne_torchrl.checkpoint import (
+    load_checkpoint,
+    refuse_overwrite,
+    restore_training_state,
+    save_checkpoint,
+    training_state,
+)
 from dyne_torchrl.config import check_config
 from dyne_torchrl.envs.action_sequence import RAW_STEPS
 from dyne_torchrl.training import (
@@ -61,11 +67,7 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
     check_config(cfg)
     check_observation(cfg, "dyne_sac")
     device = resolve_device(cfg.device)
-    if (run_dir / CHECKPOINT).exists() and not cfg.resume:
-        raise FileExistsError(
-            f"{run_dir} already holds a checkpoint. Pass resume=true to continue that run, or "
-            "choose another directory with hydra.run.dir=..."
-        )
+    refuse_overwrite(run_dir, cfg.resume)
     configure_torch()
     torch.manual_seed(cfg.seed)
     decoder, state_encoder, geometry = make_embedding(cfg, "dyne_sac", device, run_dir)
@@ -84,33 +86,20 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
     logger = make_logger(cfg, run_dir, f"{cfg.env.name}-dyne_sac-seed{cfg.seed}")
     log_metrics(logger, geometry, 0)
 
+    modules = {"loss": loss, "optimizer": optimizer}
     steps, frames, updates, history = 0, 0, 0, []
     state = load_checkpoint(run_dir, replay_buffer, device) if cfg.resume else None
     if state is not None:
-        loss.load_state_dict(state["loss"])
-        optimizer.load_state_dict(state["optimizer"])
-        torch.set_rng_state(state["rng"].cpu())
+        history = restore_training_state(state, modules)
         steps, frames, updates = int(state["steps"]), int(state["frames"]), int(state["updates"])
-        history = [(int(s), float(r)) for s, r in state["eval_history"]]
         log.info("Resumed %s at step %d", run_dir, steps)
 
     def evaluate_and_checkpoint() -> float:
         eval_env.set_seed(EVAL_SEED + steps)  # the episodes dyne_td3.py evaluates at this step
         value = evaluate(actor, eval_env, eval_steps)
         history.append((steps, value))
-        save_checkpoint(
-            run_dir,
-            {
-                "loss": loss.state_dict(),
-                "optimizer": optimizer.state_dict(),
-                "rng": torch.get_rng_state(),
-                "steps": steps,
-                "frames": frames,
-                "updates": updates,
-                "eval_history": history,
-            },
-            replay_buffer,
-        )
+        state = training_state(modules, history, steps=steps, frames=frames, updates=updates)
+        save_checkpoint(run_dir, state, replay_buffer)
         log_metrics(logger, {"eval/return": value}, steps)
         return value
 

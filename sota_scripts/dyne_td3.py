@@ -38,7 +38,13 @@ from dyne_torchrl.builders import (
     make_rl_env,
     resolve_device,
 )
-from dyne_torchrl.checkpoint import CHECKPOINT, load_checkpoint, save_checkpoint
+from dyne_torchrl.checkpoint import (
+    load_checkpoint,
+    refuse_overwrite,
+    restore_training_state,
+    save_checkpoint,
+    training_state,
+)
 from dyne_torchrl.config import check_config, warn_ignored_settings
 from dyne_torchrl.modules.warmup import Warmup
 from dyne_torchrl.training import (
@@ -71,12 +77,7 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
         warn_ignored_settings(cfg, list(HydraConfig.get().overrides.task))
     device = resolve_device(cfg.device)
     agent_name = check_agent(cfg)
-    checkpoints = [run_dir / CHECKPOINT, run_dir / f"{CHECKPOINT}.old"]
-    if any(path.exists() for path in checkpoints) and not cfg.resume:
-        raise FileExistsError(
-            f"{run_dir} already holds a checkpoint. Pass resume=true to continue that run, or "
-            "choose another directory with hydra.run.dir=..."
-        )
+    refuse_overwrite(run_dir, cfg.resume)
     configure_torch()
     torch.manual_seed(cfg.seed)
     timings = {}
@@ -102,38 +103,24 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
     logger = make_logger(cfg, run_dir, f"{cfg.env.name}-{agent_name}-seed{cfg.seed}")
     log_metrics(logger, geometry, 0)  # beside the returns on a dashboard
 
+    modules = {
+        "loss": agent.loss,
+        "critic_optimizer": critic_optimizer,
+        "actor_optimizer": actor_optimizer,
+    }
     steps, updates, history = 0, 0, []
     state = load_checkpoint(run_dir, replay_buffer, device) if cfg.resume else None
     if state is not None:
-        agent.loss.load_state_dict(state["loss"])
-        critic_optimizer.load_state_dict(state["critic_optimizer"])
-        actor_optimizer.load_state_dict(state["actor_optimizer"])
-        # The checkpoint is read onto `device`; RNG states must be CPU byte tensors.
-        torch.set_rng_state(state["rng"].cpu())
-        if state.get("cuda_rng") is not None and torch.cuda.is_available():
-            torch.cuda.set_rng_state_all([rng.cpu() for rng in state["cuda_rng"]])
+        history = restore_training_state(state, modules)
         steps, updates = int(state["steps"]), int(state["updates"])
-        history = [(int(s), float(r)) for s, r in state["eval_history"]]
         log.info("Resumed %s at step %d", run_dir, steps)
 
     def evaluate_and_checkpoint() -> float:
         eval_env.set_seed(EVAL_SEED + steps)
         value = evaluate(agent.policy, eval_env, cfg.env.max_episode_steps)
         history.append((steps, value))
-        save_checkpoint(
-            run_dir,
-            {
-                "loss": agent.loss.state_dict(),
-                "critic_optimizer": critic_optimizer.state_dict(),
-                "actor_optimizer": actor_optimizer.state_dict(),
-                "rng": torch.get_rng_state(),
-                "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None,
-                "steps": steps,
-                "updates": updates,
-                "eval_history": history,
-            },
-            replay_buffer,
-        )
+        state = training_state(modules, history, steps=steps, updates=updates)
+        save_checkpoint(run_dir, state, replay_buffer)
         log_metrics(logger, {"eval/return": value}, steps)
         return value
 

@@ -114,7 +114,9 @@ def test_pixels_change_with_the_arm_and_stack_four_frames():
 
 
 def test_unknown_task_and_obs_fail_with_valid_values():
-    with pytest.raises(ValueError, match="Valid tasks: halfcheetah, hopper, reacher_push, reacher_turn"):
+    with pytest.raises(
+        ValueError, match="Valid tasks: halfcheetah, hopper, reacher_push, reacher_turn"
+    ):
         make_env("reacher_sideways")
     with pytest.raises(ValueError, match="Valid values: state, pixels"):
         make_env("reacher_vertical", obs="depth")
