@@ -5,9 +5,8 @@ The agent is ``cfg.agent.name``: ``td3`` (raw actions, Fujimoto et al.), ``dyne_
 actions of a DynE decoder, eq. 4-5) or ``pixel_td3`` (TD3 with conv encoders on raw pixels). All
 share networks, noise, optimizers and schedule. ``dyne_sac`` (``sota_scripts/dyne_sac.py``) is
 TorchRL's SAC, unchanged, on the env with :class:`~dyne_torchrl.envs.ActionSequenceDecode`.
-From pixels (``obs=pixels``, SPEC §6), ``td3``
-and ``dyne_td3`` observe through the frozen state encoder of the pixel embedding
-(``embedding=pixels``): S-DynE-TD3 and SA-DynE-TD3.
+From pixels (``obs=pixels``, SPEC §6), ``td3`` and ``dyne_td3`` observe through the frozen state
+encoder of the pixel embedding (``embedding=pixels``): S-DynE-TD3 and SA-DynE-TD3.
 """
 
 from __future__ import annotations
