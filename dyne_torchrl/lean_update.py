@@ -360,7 +360,10 @@ class ReplaySampler:
 
     def __call__(self) -> dict[str, torch.Tensor]:
         storage = self.buffer.storage
-        data = storage._storage  # allocated once by LazyTensorStorage, then written in place
+        # TorchRL has no public handle on the storage's TensorDict: `storage.get(slice(None))`
+        # builds a new view each call, which costs what this sampler saves. `_storage` is
+        # allocated once by LazyTensorStorage and then written in place.
+        data = storage._storage
         if data is not self._source:  # first call, or storage reloaded (resume)
             self._leaves = {role: data.get(key) for role, key in self.roles.items()}
             self._source = data
