@@ -3,9 +3,9 @@
 #   python sota_scripts/dyne_td3.py -m seed=0,1,2 iso=none,iso,log,harmonic
 defaults:
   - base_config  # the typed schema (dyne_torchrl.config)
-  - agent: dyne_td3
-  - env: reacher_vertical  # after agent: the gymnasium tasks set agent.* (TD3's MuJoCo settings)
+  - env: reacher_vertical
   - obs: state
+  - agent: dyne_td3
   - iso: none
   - embedding: default
   - logger: csv

@@ -68,6 +68,8 @@ class EnvSchema:
     )
     max_episode_steps: int = positive(100)
     total_steps: int = positive(50_000)  # raw env steps
+    # TD3 settings the task asks for, read by agent/td3.yaml (the gymnasium tasks have them).
+    td3: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass

@@ -150,6 +150,11 @@ def test_the_script_refuses_before_making_anything(tmp_path, override, message):
 
 def test_every_registered_task_has_an_env_option():
     from dyne_envs import TASKS
+    from dyne_torchrl.envs import GYM_TASKS
 
-    assert {path.stem for path in (ROOT / "conf" / "env").glob("*.yaml")} == set(TASKS)
+    options = {path.stem for path in (ROOT / "conf" / "env").glob("*.yaml")}
+    assert options == set(TASKS) | set(GYM_TASKS)
     assert _compose("env=reacher_push").env.name == "reacher_push"
+    hopper = _compose("env=hopper")  # the option sets TD3's MuJoCo settings too
+    assert hopper.env.name == "hopper" and hopper.agent.init_random_steps == 25000
+    assert _compose("env=hopper", "agent.batch_size=64").agent.batch_size == 64

@@ -1,20 +1,17 @@
-# @package _global_
-# Hopper-v5 (gymnasium MuJoCo, TorchRL's GymEnv; the seed's future work). Its TD3 settings are
-# Fujimoto et al.'s for the MuJoCo tasks as in github.com/sfujim/TD3 (main.py; its README: the
-# TD3 paper itself used 400-300 networks, batch 100 and lr 1e-3): 25k uniform start steps
-# without updates, batch 256, 256-256 networks, Adam 3e-4; noise, tau, delay and discount are
-# td3.yaml's (the same values). The option sets agent.* as well, so config.yaml lists env after
-# agent.
+# Hopper-v5 (gymnasium MuJoCo through TorchRL's GymEnv; the seed's future work).
 defaults:
-  - base_env@env  # the typed schema (dyne_torchrl.config)
+  - base_env  # the typed schema (dyne_torchrl.config)
   - _self_
 
-env:
-  name: hopper
-  max_episode_steps: 1000  # gymnasium's time limit
-  total_steps: 1000000     # raw env steps (the TD3 paper's budget)
-
-agent:
+name: hopper
+max_episode_steps: 1000  # gymnasium's time limit
+total_steps: 1000000     # raw env steps (the TD3 paper's budget)
+# TD3's settings for the MuJoCo tasks, which agent/td3.yaml reads (an agent.* override still
+# wins): Fujimoto et al.'s code, github.com/sfujim/TD3 (main.py; its README says the TD3 paper
+# itself used 400-300 networks, batch 100 and lr 1e-3): 25k uniform start steps without
+# updates, batch 256, 256-256 networks, Adam 3e-4. Noise, tau, delay and discount are td3.yaml's
+# (the same values in both).
+td3:
   hidden: [256, 256]
   lr_actor: 3.0e-4
   lr_critic: 3.0e-4
