@@ -18,6 +18,7 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig
 from tensordict.nn import TensorDictModule, TensorDictSequential
+from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import TransformedEnv
 from torchrl.modules import (
@@ -261,6 +262,28 @@ class Agent:
     target_updater: SoftUpdate
     plan_returns: PlanReturns | None  # DynE-TD3 only: the data side of eq. 4
     stored_keys: tuple  # the entries the replay buffer keeps
+
+    def act_randomly(self, random: bool) -> None:
+        """Collect the next batch with uniform actions (``agent.init_random_steps``) or not."""
+        if isinstance(self.exploration_policy, Warmup):
+            self.exploration_policy.random = random
+
+
+def make_collector(
+    cfg: DictConfig, env: TransformedEnv, policy, steps: int, device: torch.device
+) -> Collector:
+    """TorchRL's collector of ``steps`` more raw steps (whole batches) on ``env``."""
+    frames_per_batch = cfg.agent.frames_per_batch
+    return Collector(
+        env,
+        policy,
+        frames_per_batch=frames_per_batch,
+        total_frames=-(-steps // frames_per_batch) * frames_per_batch,
+        device=device,
+        # Our policies keep no per-episode state that InitTracker would reset (the plan
+        # executor carries its own): nothing to append to the env.
+        auto_register_policy_transforms=False,
+    )
 
 
 def _pixel_encoder(cfg: DictConfig, env: TransformedEnv) -> PixelEncoder | None:

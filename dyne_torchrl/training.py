@@ -168,6 +168,14 @@ def evaluate(policy, env, max_steps: int) -> float:
     return float(returns.gather(-1, first[..., None]).mean())
 
 
+def ended_episode_return(batch) -> float | None:
+    """Mean return of the episodes that ended in ``batch`` (a raw collector batch)."""
+    ended = batch["next", "done"].squeeze(-1)
+    if not ended.any():
+        return None
+    return float(batch["next", "episode_reward"][ended].mean())
+
+
 def run_group(cfg: DictConfig) -> str:
     """The variant a run belongs to, the same for all its seeds: env, obs, agent, iso kind,
     target and weights (wandb's ``group``, so that a dashboard aggregates seeds)."""

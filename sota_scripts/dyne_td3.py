@@ -26,12 +26,12 @@ import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
-from torchrl.collectors import Collector
 from tqdm import tqdm
 
 from dyne_torchrl.builders import (
     check_agent,
     make_agent,
+    make_collector,
     make_embedding,
     make_optimizers,
     make_replay_buffer,
@@ -46,13 +46,13 @@ from dyne_torchrl.checkpoint import (
     training_state,
 )
 from dyne_torchrl.config import check_config, warn_ignored_settings
-from dyne_torchrl.modules.warmup import Warmup
 from dyne_torchrl.training import (
     EVAL_SEED,
     PhaseTimer,
     check_finite,
     close_logger,
     configure_torch,
+    ended_episode_return,
     evaluate,
     log_metrics,
     make_logger,
@@ -128,23 +128,12 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
         evaluate_and_checkpoint()  # the untrained policy, as the reference does
     last_eval = history[-1][1]
     remaining = max(0, cfg.total_steps - steps)
-    frames_per_batch = cfg.agent.frames_per_batch
     if remaining:
         # A resumed run starts a fresh episode; reseeding keeps it reproducible.
         train_env.set_seed(cfg.seed + steps)
-        collector = Collector(
-            train_env,
-            agent.exploration_policy,
-            frames_per_batch=frames_per_batch,
-            total_frames=-(-remaining // frames_per_batch) * frames_per_batch,
-            device=device,
-            # Our policies keep no per-episode state that InitTracker would reset (the plan
-            # executor carries its own): nothing to append to the env.
-            auto_register_policy_transforms=False,
-        )
+        collector = make_collector(cfg, train_env, agent.exploration_policy, remaining, device)
         warmup = cfg.agent.init_random_steps
-        if isinstance(agent.exploration_policy, Warmup):
-            agent.exploration_policy.random = steps < warmup
+        agent.act_randomly(steps < warmup)
         progress = tqdm(total=cfg.total_steps, initial=steps, desc=agent_name, unit="step")
         start, start_steps = time.perf_counter(), steps
         phases = PhaseTimer()
@@ -160,8 +149,7 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
                 replay_buffer.extend(stored.reshape(-1).select(*agent.stored_keys))
             phases.lap("store")
             out = {}
-            if isinstance(agent.exploration_policy, Warmup):
-                agent.exploration_policy.random = steps < warmup  # for the next batch
+            agent.act_randomly(steps < warmup)  # for the next batch
             for _ in range(int(batch.numel() * cfg.agent.utd_ratio) if steps > warmup else 0):
                 if len(replay_buffer) < cfg.agent.batch_size:
                     break
@@ -190,9 +178,7 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
     log.info("Wall clock by phase: %s", ", ".join(f"{k[5:]} {v:.1f}" for k, v in timings.items()))
     log_metrics(logger, timings, steps)
     if cfg.video:
-        video_env = make_rl_env(
-            cfg, decoder, seed=EVAL_SEED, device=device, state_encoder=state_encoder
-        )
+        video_env = make_rl_env(cfg, decoder, None, EVAL_SEED, device, state_encoder)
         record_video(
             agent.policy,
             video_env,
@@ -203,22 +189,9 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
         )
     close_logger(logger)
     score = sum(value for _, value in history) / len(history)
-    log.info(
-        "Final evaluation return %.2f at step %d, score (mean over the run) %.2f (%s)",
-        last_eval,
-        steps,
-        score,
-        run_dir,
-    )
+    log.info("Final evaluation return %.2f at step %d, score (mean over the run) %.2f (%s)",
+             last_eval, steps, score, run_dir)  # fmt: skip
     return score
-
-
-def ended_episode_return(batch) -> float | None:
-    """Mean return of the episodes that ended in ``batch`` (a raw collector batch)."""
-    ended = batch["next", "done"].squeeze(-1)
-    if not ended.any():
-        return None
-    return float(batch["next", "episode_reward"][ended].mean())
 
 
 if __name__ == "__main__":
