@@ -99,3 +99,21 @@ def test_make_sac_is_torchrl_sac_with_the_chosen_target(tmp_path, target):
     with torch.no_grad():
         action = actor(env.reset())["action"]
     assert action.abs().max() <= 2.0
+
+
+def test_from_pixels_through_the_sa_dyne_state_encoder(tmp_path):
+    from test_pixel_scripts import TINY_PIXELS
+
+    overrides = [
+        *TINY_PIXELS,
+        *[o for o in TINY if not o.startswith("embedding.")],
+        "total_steps=200",
+        "eval_every=100",
+        f"cache_dir={tmp_path / 'cache'}",
+    ]
+    score = _run(overrides, tmp_path / "run")
+    history = read_eval_log(tmp_path / "run")
+    assert [step for step, _ in history] == [0, 100, 200]
+    assert all(-400 < value < 0 for _, value in history) and score < 0
+    # The SA-DynE embedding was trained for it (its reconstruction renders are in the run).
+    assert sorted((tmp_path / "run" / "renders").glob("recon_epoch*.png"))
