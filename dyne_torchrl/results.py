@@ -176,6 +176,8 @@ def read_run(eval_file: Path) -> Run:
         coeffs,
         get("iso.reduction", "mean"),
     )
+    if agent == "dyne_sac":
+        variant = _with_sac_notes(variant, get("agent.alpha_init", 1.0), get("agent.target"))
     try:
         history = np.array(read_eval_log(run_dir), dtype=float).reshape(-1, 2)
     except (KeyError, TypeError, ValueError, csv.Error) as err:
@@ -195,6 +197,19 @@ def truncated(run: Run, until: int) -> Run:
     """``run`` with its evaluations at or before step ``until`` only."""
     keep = run.steps <= until
     return replace(run, steps=run.steps[keep], returns=run.returns[keep])
+
+
+def _with_sac_notes(variant: str, alpha_init: float, target: str | None) -> str:
+    """A DynE-SAC variant away from ``conf/dyne_sac.yaml``'s alpha_init = 1 and semi-MDP target
+    says which (runs at other settings never mix with the default's)."""
+    notes = [] if float(alpha_init) == 1.0 else [f"α_0={float(alpha_init):g}"]
+    if target not in (None, "semi_mdp"):
+        notes.append(f"{target} target")
+    if not notes:
+        return variant
+    base, _, rest = variant.partition(" (")
+    inner = [rest[:-1]] if rest else []
+    return f"{base} ({', '.join([*inner, *notes])})"
 
 
 def find_runs(sweep_dirs: Iterable[str | os.PathLike]) -> list[Run]:

@@ -77,6 +77,10 @@ def test_runs_are_named_dyne_sac_for_the_plots(tmp_path):
     (run_dir / ".hydra" / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
     (run_dir / "eval.csv").write_text("step,return\n0,-30\n1000,-20\n")
     assert read_run(run_dir / "eval.csv").variant == "DynE-SAC"
+    cfg.agent.alpha_init = 0.05
+    cfg.iso.kind, cfg.iso.decoder_coeff = "iso", 0.01
+    (run_dir / ".hydra" / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
+    assert read_run(run_dir / "eval.csv").variant == "iso-SAC (ν_d=0.01, α_0=0.05)"
 
 
 @pytest.mark.parametrize("target", ["semi_mdp", "latent"])
