@@ -213,7 +213,7 @@ def make_sac(cfg: DictConfig, env: TransformedEnv) -> tuple[SACLoss, Probabilist
         raise ValueError(
             f"Unknown agent.target {agent.target!r}. Valid values: {', '.join(SAC_TARGETS)}."
         )
-    spec = env.action_spec
+    spec = env.action_spec_unbatched  # SAC's target entropy is -d, not -(batch x d)
     observation_dim = env.observation_spec["observation"].shape[-1]
     latent_dim = spec.shape[-1]
     hidden = list(agent.hidden)
