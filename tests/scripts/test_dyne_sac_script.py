@@ -99,6 +99,8 @@ def test_make_sac_is_torchrl_sac_with_the_chosen_target(tmp_path, target):
     else:
         assert keys.reward == "reward" and keys.steps_to_next_obs == "steps_to_next_obs"
         assert float(loss.value_estimator.gamma) == pytest.approx(0.99**4)
+    batched, _ = make_sac(cfg, make_latent_env(cfg, decoder, num_envs=3, seed=0))
+    assert float(batched.target_entropy) == float(loss.target_entropy) == -2.0  # -d, any batch
     # The actor's actions lie in the decoder's latent box.
     with torch.no_grad():
         action = actor(env.reset())["action"]
