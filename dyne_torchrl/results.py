@@ -16,6 +16,7 @@ from collections import defaultdict
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -87,24 +88,32 @@ def variant_name(
     iso_target: str = "decoder",
     coeffs: dict[str, float] | None = None,
     reduction: str = "mean",
+    sac: dict[str, Any] | None = None,
 ) -> str:
     """The seed's name of a variant: TD3, DynE-TD3, iso-TD3, iso-log-enc-TD3, ...
 
     A regularized variant away from the paper's weights (``coeffs``: ``{"decoder": nu_d,
     "encoder": nu_e}``, Table 1: 1e-4 and 1e-3) or with ``iso.reduction=sum`` carries them:
-    ``iso-TD3 (ν_d=0.01)``, so that runs at the paper's and at other weights never mix.
+    ``iso-TD3 (ν_d=0.01)``, so that runs at the paper's and at other weights never mix. A DynE-SAC
+    run away from ``conf/dyne_sac.yaml``'s ``alpha_init = 1`` or semi-MDP target (``sac``: its
+    ``agent`` settings) says which too: ``DynE-SAC (α_0=0.05)``.
     """
     name = _base_variant_name(agent, iso_kind, iso_target)
-    if iso_kind is None or agent == "td3":
-        return name
-    maps = {"decoder": ("decoder",), "both": ("encoder", "decoder"), "encoder": ("encoder",)}
-    notes = [
-        f"ν_{stage[0]}={value:g}"
-        for stage, value in (coeffs or {}).items()
-        if stage in maps[iso_target] and value != PAPER_COEFFS[stage]
-    ]
-    if reduction != "mean":
-        notes.append(f"{reduction} over the batch")
+    notes = []
+    if iso_kind is not None and agent != "td3":
+        maps = {"decoder": ("decoder",), "both": ("encoder", "decoder"), "encoder": ("encoder",)}
+        notes = [
+            f"ν_{stage[0]}={value:g}"
+            for stage, value in (coeffs or {}).items()
+            if stage in maps[iso_target] and value != PAPER_COEFFS[stage]
+        ]
+        if reduction != "mean":
+            notes.append(f"{reduction} over the batch")
+    if agent == "dyne_sac" and sac:
+        if float(sac.get("alpha_init", 1.0)) != 1.0:
+            notes.append(f"α_0={float(sac['alpha_init']):g}")
+        if sac.get("target") not in (None, "semi_mdp"):
+            notes.append(f"{sac['target']} target")
     return f"{name} ({', '.join(notes)})" if notes else name
 
 
@@ -175,9 +184,8 @@ def read_run(eval_file: Path) -> Run:
         get("iso.target", "decoder"),
         coeffs,
         get("iso.reduction", "mean"),
+        sac={"alpha_init": get("agent.alpha_init", 1.0), "target": get("agent.target")},
     )
-    if agent == "dyne_sac":
-        variant = _with_sac_notes(variant, get("agent.alpha_init", 1.0), get("agent.target"))
     try:
         history = np.array(read_eval_log(run_dir), dtype=float).reshape(-1, 2)
     except (KeyError, TypeError, ValueError, csv.Error) as err:
@@ -197,19 +205,6 @@ def truncated(run: Run, until: int) -> Run:
     """``run`` with its evaluations at or before step ``until`` only."""
     keep = run.steps <= until
     return replace(run, steps=run.steps[keep], returns=run.returns[keep])
-
-
-def _with_sac_notes(variant: str, alpha_init: float, target: str | None) -> str:
-    """A DynE-SAC variant away from ``conf/dyne_sac.yaml``'s alpha_init = 1 and semi-MDP target
-    says which (runs at other settings never mix with the default's)."""
-    notes = [] if float(alpha_init) == 1.0 else [f"α_0={float(alpha_init):g}"]
-    if target not in (None, "semi_mdp"):
-        notes.append(f"{target} target")
-    if not notes:
-        return variant
-    base, _, rest = variant.partition(" (")
-    inner = [rest[:-1]] if rest else []
-    return f"{base} ({', '.join([*inner, *notes])})"
 
 
 def find_runs(sweep_dirs: Iterable[str | os.PathLike]) -> list[Run]:

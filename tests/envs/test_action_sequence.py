@@ -2,8 +2,6 @@
 against the raw env stepped by hand; early ends, partial resets, pixels, a cached artifact, TD
 targets and errors."""
 
-from dataclasses import replace
-
 import pytest
 import torch
 from tensordict import TensorDict
@@ -185,7 +183,7 @@ def test_a_cached_decoder_artifact_plugs_in(tmp_path):
         decoder_steps_per_epoch=5,
         stats_batches=2,
     )
-    decoder = train_or_load_embedding(replace(config), tmp_path).decoder
+    decoder = train_or_load_embedding(config, tmp_path).decoder
     env = make_env("reacher_vertical", num_envs=2, seed=0)
     env.append_transform(ActionSequenceDecode(decoder))
     check_env_specs(env)

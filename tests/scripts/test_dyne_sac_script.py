@@ -8,6 +8,7 @@ import pytest
 import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
+from test_dyne_td3_script import TINY_EMBEDDING
 from torchrl.objectives import SACLoss
 
 from dyne_torchrl.builders import make_latent_env, make_sac
@@ -17,13 +18,7 @@ from dyne_torchrl.results import read_run
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = [
-    "embedding.dataset_size=800",
-    "embedding.data_envs=8",
-    "embedding.encoder_epochs=1",
-    "embedding.windows_per_epoch=256",
-    "embedding.decoder_epochs=1",
-    "embedding.decoder_steps_per_epoch=5",
-    "embedding.stats_batches=2",
+    *TINY_EMBEDDING,
     "agent.hidden=[32,32]",
     "agent.batch_size=32",
     "agent.init_random_steps=100",
