@@ -33,10 +33,17 @@ from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.data import TensorDictReplayBuffer
 from torchrl.objectives import TD3Loss
-from torchrl.objectives.utils import distance_loss
 
 from dyne_torchrl.modules.agents import Actor, Critic
-from dyne_torchrl.objectives.dyne_td3 import STEPS_TO_NEXT_OBS, PlanStart
+from dyne_torchrl.objectives.dyne_td3 import (
+    STEPS_TO_NEXT_OBS,
+    PlanStart,
+    actor_loss,
+    critic_loss,
+    plan_target,
+    smoothed_target_action,
+    target_noise,
+)
 
 # Modules that only route tensors between TensorDict entries (no maths of their own).
 _PLUMBING = (TensorDictModule, TensorDictSequential, nn.ModuleList, PlanStart)
@@ -74,19 +81,13 @@ def _find(network: nn.Module, kind: type) -> tuple[tuple[str, ...], nn.Module]:
     return (tuple(name.split(".")) if name else ()), module
 
 
-def _linear_layers(params: TensorDictBase, prefix: tuple[str, ...], mlp: nn.Sequential) -> Layers:
-    """The (weight, bias) leaves of ``params`` for the Linear layers of ``mlp``, in order."""
-    layers = []
-    for index, layer in enumerate(mlp):
-        if isinstance(layer, nn.Linear):
-            key = (*prefix, "net", str(index))
-            layers.append((params.get((*key, "weight")), params.get((*key, "bias"))))
-        elif not isinstance(layer, nn.ReLU):
-            raise UnsupportedNetworkError(
-                f"LeanTD3Update supports Linear/ReLU MLPs, found {type(layer).__name__}. "
-                "Use agent.update=torchrl."
-            )
-    return layers
+def _layers(params: TensorDictBase, prefix: tuple[str, ...], network) -> Layers:
+    """The (weight, bias) leaves of ``params`` for ``network``'s layers, which sits at ``prefix``
+    in the module ``params`` mirrors; the network names its own layers (``layer_names``)."""
+    return [
+        tuple(params.get((*prefix, *name.split("."))) for name in pair)
+        for pair in network.layer_names()
+    ]
 
 
 def _mlp(x: torch.Tensor, layers: Layers) -> torch.Tensor:
@@ -131,12 +132,10 @@ class LeanTD3Update:
 
     The same maths as TorchRL's path (``TD3Loss.value_loss``, ``TD3Loss.actor_loss`` every
     ``policy_delay`` updates, then ``SoftUpdate``), checked by ``tests/test_update_equivalence``:
-
-    - critic (eq. 4 with DynE's ``steps_to_next_obs``; plain TD3 when it is absent):
-      ``y = r + gamma^n (1 - terminated) min_j Q'_j(s', clamp(pi'(s') + clip(eps, -c, c)), 0)``,
-      loss ``sum_j mean((Q_j(s, a, i) - y)^2)`` (or the loss's ``loss_function``);
-    - actor (eq. 5): ``-mean(Q_1(s, pi(s), 0))``, gradients to the actor only;
-    - targets: ``theta' <- theta' + tau (theta - theta')``.
+    the critic loss (eq. 4) and the actor loss (eq. 5) are those of
+    :mod:`dyne_torchrl.objectives.dyne_td3` (plain TD3's when the batch has no
+    ``steps_to_next_obs`` and the critic no plan step); this class only runs the networks on the
+    loss's tensors and steps the optimizers, then ``theta' <- theta' + tau (theta - theta')``.
 
     Build it once the loss is on its device: it holds the loss's tensors, and ``Module.to``
     replaces buffers (the target networks) with new ones.
@@ -177,15 +176,11 @@ class LeanTD3Update:
 
         actor_prefix, actor = _find(loss.actor_network, Actor)
         critic_prefix, critic = _find(loss.qvalue_network, Critic)
-        self.actor = _linear_layers(loss.actor_network_params, actor_prefix, actor.net)
-        self.actor_target = _linear_layers(
-            loss.target_actor_network_params, actor_prefix, actor.net
-        )
+        self.actor = _layers(loss.actor_network_params, actor_prefix, actor)
+        self.actor_target = _layers(loss.target_actor_network_params, actor_prefix, actor)
         self.actor_scale = loss.actor_network_params.get((*actor_prefix, "max_action"))
-        self.critic = _linear_layers(loss.qvalue_network_params, critic_prefix, critic.net)
-        self.critic_target = _linear_layers(
-            loss.target_qvalue_network_params, critic_prefix, critic.net
-        )
+        self.critic = _layers(loss.qvalue_network_params, critic_prefix, critic)
+        self.critic_target = _layers(loss.target_qvalue_network_params, critic_prefix, critic)
         self.repeat, self.plan_step = critic.repeat, critic.plan_step
         critic_in = loss.qvalue_network.in_keys
         if loss.actor_network.in_keys[0] != critic_in[0]:
@@ -227,29 +222,34 @@ class LeanTD3Update:
         return self.actor_scale * torch.tanh(_mlp(observation, layers))
 
     def critic_loss(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Eq. 4 (``objectives.dyne_td3``): the twin critics regressed on the plan target."""
         action = batch["action"]
         # Drawn before the target policy runs, as TD3Loss does (same random stream).
-        noise = (torch.randn_like(action) * self.policy_noise).clamp(
-            -self.noise_clip, self.noise_clip
-        )
+        noise = target_noise(action, self.policy_noise, self.noise_clip)
         plan_start = None
         if self.plan_step:  # eq. 4 bootstraps with a fresh plan: i = 0
             plan_start = torch.zeros_like(batch["plan_step"])
         with torch.no_grad():
             next_obs = batch["next_observation"]
-            next_action = self.policy(self.actor_target, next_obs) + noise
-            next_action = next_action.clamp(self.loss.min_action, self.loss.max_action)
+            next_action = smoothed_target_action(
+                self.policy(self.actor_target, next_obs),
+                noise,
+                self.loss.min_action,
+                self.loss.max_action,
+            )
             next_q = _twin_mlp(
                 self.critic_input(next_obs, next_action, plan_start), self.critic_target
             ).amin(0)
-            discount = self.gamma ** batch["steps"] if "steps" in batch else self.gamma
-            target = batch["reward"] + discount * (~batch["terminated"]) * next_q
+            target = plan_target(
+                batch["reward"], next_q, batch["terminated"], self.gamma, batch.get("steps")
+            )
         q = _twin_mlp(
             self.critic_input(batch["observation"], action, batch.get("plan_step")), self.critic
         )
-        return distance_loss(q, target.expand_as(q), self.loss_function).mean((1, 2)).sum()
+        return critic_loss(q, target, self.loss_function)
 
     def actor_loss(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Eq. 5 (``objectives.dyne_td3``) on the first critic, with detached weights."""
         observation = batch["observation"]
         plan_start = None
         if self.plan_step:  # eq. 5 scores the first step of a plan
@@ -257,8 +257,7 @@ class LeanTD3Update:
         action = self.policy(self.actor, observation)
         # Q_1 on detached weights: the actor step needs no critic weight gradient.
         first_critic = [(weight[0].detach(), bias[0].detach()) for weight, bias in self.critic]
-        q = _mlp(self.critic_input(observation, action, plan_start), first_critic)
-        return -q.mean()
+        return actor_loss(_mlp(self.critic_input(observation, action, plan_start), first_critic))
 
     def tensors(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
         """The entries of a TensorDict batch the update reads, by their role."""

@@ -26,6 +26,16 @@ def _mlp(in_dim: int, out_dim: int, hidden: tuple[int, ...]) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+def linear_layer_names(mlp: nn.Sequential, prefix: str = "") -> list[tuple[str, str]]:
+    """The ``(weight, bias)`` parameter names of ``mlp``'s Linear layers, in forward order."""
+    lead = f"{prefix}." if prefix else ""
+    return [
+        (f"{lead}{name}.weight", f"{lead}{name}.bias")
+        for name, layer in mlp.named_children()
+        if isinstance(layer, nn.Linear)
+    ]
+
+
 class Actor(nn.Module):
     """Deterministic policy ``mu(s) = max_action * tanh(MLP(s))``."""
 
@@ -36,6 +46,12 @@ class Actor(nn.Module):
 
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
         return self.max_action * torch.tanh(self.net(observation))
+
+    def layer_names(self) -> list[tuple[str, str]]:
+        """The MLP's ``(weight, bias)`` names in forward order (ReLU between the layers, none
+        after): how code that runs this actor on other copies of its parameters (the target
+        network, ``dyne_torchrl.lean_update``) finds them."""
+        return linear_layer_names(self.net, "net")
 
 
 class Critic(nn.Module):
@@ -54,6 +70,10 @@ class Critic(nn.Module):
             action = torch.cat([action, plan_step.to(action.dtype)], dim=-1)
         repeated = action.repeat(*([1] * (action.dim() - 1)), self.repeat)
         return self.net(torch.cat([observation, repeated], dim=-1))
+
+    def layer_names(self) -> list[tuple[str, str]]:
+        """The MLP's ``(weight, bias)`` names in forward order, as :meth:`Actor.layer_names`."""
+        return linear_layer_names(self.net, "net")
 
 
 class PixelEncoder(nn.Module):

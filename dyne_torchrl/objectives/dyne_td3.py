@@ -6,7 +6,16 @@ stored raw step. Its target (eq. 4) for a raw step ``t`` taken at plan step ``i`
     y = sum_{j=0}^{k-i-1} gamma^j r_{t+j} + gamma^{k-i} (1 - d) min_{1,2} Q'(s_{t+k-i}, w', 0),
     w' = clamp(pi'(s_{t+k-i}) + clip(N(0, sigma_p), -c, c), -max_e, max_e).
 
-It is computed in two named places:
+The update the scripts run by default (``dyne_torchrl.lean_update.LeanTD3Update``) computes it
+with the functions of this module, on plain tensors:
+
+- :func:`target_noise` and :func:`smoothed_target_action`: ``w'``, target policy smoothing;
+- :func:`plan_target`: ``y`` from the plan remainder's reward sum, ``gamma^{k-i}`` and ``d``;
+- :func:`critic_loss`: the twin critics' regression on ``y``;
+- :func:`actor_loss` (eq. 5): ``-E[Q_1(s, pi(s), 0)]``.
+
+With ``steps`` absent (``gamma^1``) and no plan step they are plain TD3's. TorchRL's own path,
+the reference the fast one is held to (``tests/test_update_equivalence.py``), is in two places:
 - :class:`~dyne_torchrl.data.plan_returns.PlanReturns` (data side, the analogue of TorchRL's
   ``MultiStep``) turns each raw step into its plan remainder: the discounted
   sum over the rest of its plan, the observation where the next plan starts, the number of steps
@@ -24,8 +33,48 @@ import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.objectives import TD3Loss, ValueEstimators
+from torchrl.objectives.utils import distance_loss
 
 from dyne_torchrl.data.plan_returns import STEPS_TO_NEXT_OBS
+
+
+def target_noise(latent: torch.Tensor, std: float, clip: float) -> torch.Tensor:
+    """``clip(N(0, std), -clip, clip)`` of ``latent``'s shape: eq. 4's target smoothing noise."""
+    return (torch.randn_like(latent) * std).clamp(-clip, clip)
+
+
+def smoothed_target_action(
+    target_action: torch.Tensor, noise: torch.Tensor, low: float, high: float
+) -> torch.Tensor:
+    """``w' = clamp(pi'(s') + noise, low, high)`` (eq. 4; ``[-max_e, max_e]`` for DynE-TD3)."""
+    return (target_action + noise).clamp(low, high)
+
+
+def plan_target(
+    reward: torch.Tensor,
+    next_q: torch.Tensor,
+    terminated: torch.Tensor,
+    gamma: float,
+    steps: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """Eq. 4's target ``y = R + gamma^(k-i) (1 - d) min_j Q'_j(s', w', 0)``.
+
+    ``reward`` is the plan remainder's discounted sum ``R`` (``PlanReturns``), ``steps`` its
+    length ``k - i`` (``steps_to_next_obs``; ``None``: one step, TD3's target), ``terminated``
+    the boolean ``d`` at the step reached and ``next_q`` the twin minimum there.
+    """
+    discount = gamma**steps if steps is not None else gamma
+    return reward + discount * (~terminated) * next_q
+
+
+def critic_loss(q: torch.Tensor, target: torch.Tensor, loss_function: str = "l2") -> torch.Tensor:
+    """``sum_j E[dist(Q_j(s, w, i), y)]`` over the twins stacked on ``q``'s first dim."""
+    return distance_loss(q, target.expand_as(q), loss_function).mean(tuple(range(1, q.dim()))).sum()
+
+
+def actor_loss(first_critic_q: torch.Tensor) -> torch.Tensor:
+    """Eq. 5: ``-E[Q_1(s, pi(s), 0)]``, the first critic at the policy's latent, plan step 0."""
+    return -first_critic_q.mean()
 
 
 class PlanStart(nn.Module):
@@ -80,4 +129,13 @@ class DynETD3Loss(TD3Loss):
         self.k = k
 
 
-__all__ = ["STEPS_TO_NEXT_OBS", "DynETD3Loss", "PlanStart"]
+__all__ = [
+    "STEPS_TO_NEXT_OBS",
+    "DynETD3Loss",
+    "PlanStart",
+    "actor_loss",
+    "critic_loss",
+    "plan_target",
+    "smoothed_target_action",
+    "target_noise",
+]

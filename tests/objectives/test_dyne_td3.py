@@ -149,3 +149,38 @@ def test_one_update_changes_actor_and_critic():
     assert all(not torch.equal(a, b) for a, b in zip(before, after, strict=True))
     moved = (loss.target_actor_network_params - target_before).abs()
     assert sum(value.sum() for value in moved.values(True, True)) > 0  # soft target update ran
+
+
+def test_plan_target_by_hand():
+    from dyne_torchrl.objectives.dyne_td3 import plan_target
+
+    # Plan remainders of 4, 2 and 1 steps; the second ended in a termination.
+    reward = torch.tensor([[1.0], [2.0], [3.0]])
+    next_q = torch.tensor([[8.0], [8.0], [8.0]])
+    terminated = torch.tensor([[False], [True], [False]])
+    steps = torch.tensor([[4], [2], [1]])
+    y = plan_target(reward, next_q, terminated, GAMMA, steps)
+    torch.testing.assert_close(y, torch.tensor([[1.0 + 8 / 16], [2.0], [3.0 + 4.0]]))
+    # Without steps it is TD3's one-step target.
+    y = plan_target(reward, next_q, terminated, GAMMA)
+    torch.testing.assert_close(y, torch.tensor([[5.0], [2.0], [7.0]]))
+
+
+def test_target_smoothing_and_losses_by_hand():
+    from dyne_torchrl.objectives.dyne_td3 import (
+        actor_loss,
+        critic_loss,
+        smoothed_target_action,
+        target_noise,
+    )
+
+    noise = target_noise(torch.zeros(10000, 2), std=1.0, clip=0.5)
+    assert noise.abs().max() == 0.5 and noise.std() > 0.3  # clipped, not constant
+    w = smoothed_target_action(torch.tensor([0.9, -0.2]), torch.tensor([0.3, -0.3]), -1.0, 1.0)
+    torch.testing.assert_close(w, torch.tensor([1.0, -0.5]))
+    # Twin critics [2, B=2, 1] against y = [1, 3]: (0 + 4) / 2 + (1 + 1) / 2 = 3.
+    q = torch.tensor([[[1.0], [1.0]], [[0.0], [2.0]]])
+    target = torch.tensor([[1.0], [3.0]])
+    assert critic_loss(q, target).item() == pytest.approx(3.0)
+    assert critic_loss(q, target, "l1").item() == pytest.approx(1.0 + 1.0)
+    assert actor_loss(torch.tensor([[2.0], [4.0]])).item() == -3.0
