@@ -23,7 +23,7 @@ import torch
 from tensordict import TensorDict
 
 from dyne_torchrl.data.pixel_windows import make_pixel_window_dataset, pixel_dataset_bytes
-from dyne_torchrl.embedding_training import total_loss
+from dyne_torchrl.embedding.fit import total_loss
 from dyne_torchrl.modules.state_action import StateActionDynE
 from dyne_torchrl.objectives.state_action import StateActionDynELoss
 from dyne_torchrl.training import configure_torch

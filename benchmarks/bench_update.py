@@ -41,17 +41,20 @@ from torch import nn
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 
-from dyne_torchrl.builders import make_agent, make_optimizers, make_replay_buffer, make_rl_env
-from dyne_torchrl.data.windows import make_window_dataset
-from dyne_torchrl.embedding_training import (
-    EmbeddingConfig,
-    decoder_stage,
-    encoder_stage,
-    fit_step,
+from dyne_torchrl.builders import (
+    make_agent,
+    make_optimizers,
+    make_replay_buffer,
+    make_rl_env,
+    make_update_step,
 )
+from dyne_torchrl.data.windows import make_window_dataset
+from dyne_torchrl.embedding import EmbeddingConfig
+from dyne_torchrl.embedding.fit import fit_step
+from dyne_torchrl.embedding.stages import decoder_stage, encoder_stage
 from dyne_torchrl.modules.action_embedding import ActionDecoder
 from dyne_torchrl.modules.agents import make_actor, make_critic
-from dyne_torchrl.training import configure_torch, make_update_step
+from dyne_torchrl.training import configure_torch
 
 BATCH, OBS, ACT, K, BUFFER = 100, 11, 2, 4, 50_000
 CONF = str(Path(__file__).resolve().parents[1] / "conf")

@@ -7,7 +7,7 @@ defaults:
   - obs: state
   - agent: dyne_td3
   - iso: none
-  - embedding: default
+  - embedding: ${obs}  # state or pixels, as obs (override: embedding=...)
   - logger: csv
   - _self_
 

@@ -8,7 +8,7 @@ defaults:
   - env: reacher_vertical
   - obs: state
   - iso: none        # the decoder's regularizer, as for DynE-TD3
-  - embedding: default
+  - embedding: ${obs}  # state or pixels, as obs (override: embedding=...)
   - logger: csv
   - _self_
 

@@ -6,7 +6,7 @@ defaults:
   - base_geometry_job  # the typed schema (dyne_torchrl.config)
   - env: reacher_vertical
   - iso: iso          # the settings every row shares (target, sampling, reduction, ...)
-  - embedding: default
+  - embedding: state  # DynE from states
   - _self_
 
 kinds: [iso, log, harmonic]           # iso.kind of the rows

@@ -1,12 +1,12 @@
 # Train (or reuse from the cache) a DynE action embedding and its decoder, from states or pixels:
 #   python sota_scripts/train_embedding.py env=reacher_turn iso=iso
-#   python sota_scripts/train_embedding.py obs=pixels embedding=pixels
+#   python sota_scripts/train_embedding.py obs=pixels    # SA-DynE (embedding=pixels follows obs)
 defaults:
   - base_embedding_job  # the typed schema (dyne_torchrl.config)
   - env: reacher_vertical
-  - obs: state        # obs=pixels with embedding=pixels: SA-DynE (the state embedding ignores obs)
+  - obs: state        # obs=pixels: SA-DynE (the embedding group follows obs)
   - iso: none
-  - embedding: default
+  - embedding: ${obs}  # state or pixels, as obs (override: embedding=...)
   - logger: csv      # the geometry goes to it under embedding/ (wandb: a dashboard)
   - _self_
 

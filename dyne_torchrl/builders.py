@@ -13,10 +13,13 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import os
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
@@ -32,10 +35,12 @@ from torchrl.modules import (
 from torchrl.objectives import SACLoss, SoftUpdate, TD3Loss, ValueEstimators
 
 from dyne_torchrl.data.plan_returns import STEPS_TO_NEXT_OBS, PlanReturns
-from dyne_torchrl.embedding_training import (
+from dyne_torchrl.embedding import (
     EmbeddingConfig,
+    PixelEmbeddingConfig,
     embedding_figures,
     train_or_load_embedding,
+    train_or_load_pixel_embedding,
 )
 from dyne_torchrl.envs import (
     OBSERVATION_KINDS,
@@ -44,19 +49,26 @@ from dyne_torchrl.envs import (
     make_env,
 )
 from dyne_torchrl.envs.action_sequence import DISCOUNTED_REWARD, RAW_STEPS
-from dyne_torchrl.lean_update import require_cuda
+from dyne_torchrl.lean_update import (
+    LeanTD3Update,
+    ReplaySampler,
+    UnsupportedNetworkError,
+    require_cuda,
+    sampler_roles,
+)
 from dyne_torchrl.modules.agents import PixelEncoder, make_actor, make_critic
 from dyne_torchrl.modules.plan import PlanExecutor, plan_primer
 from dyne_torchrl.modules.state_action import StateEncoder
 from dyne_torchrl.modules.warmup import UniformActor, Warmup
 from dyne_torchrl.objectives.dyne_td3 import DynETD3Loss
-from dyne_torchrl.pixel_embedding import PixelEmbeddingConfig, train_or_load_pixel_embedding
 
 log = logging.getLogger(__name__)
 
 AGENTS = ("td3", "dyne_td3", "pixel_td3")
+LOGGERS = ("csv", "wandb", "tensorboard")
+UPDATES = ("auto", "lean", "torchrl")  # agent.update
 LATENT_AGENTS = ("dyne_td3", "dyne_sac")  # act through a DynE decoder
-EMBEDDINGS = ("default", "pixels")  # DynE from states; SA-DynE from pixels (SPEC §6)
+EMBEDDINGS = ("state", "pixels")  # DynE from states; SA-DynE from pixels (SPEC §6)
 LATENT_KEY = "latent_action"
 PLAN_STEP_KEY = "plan_step"
 
@@ -82,7 +94,7 @@ def check_observation(cfg: DictConfig, agent: str | None = None) -> str:
     if obs == "state" and embedding == "pixels":
         raise ValueError(
             "embedding=pixels is the SA-DynE embedding learnt from pixels: add obs=pixels, or "
-            "drop embedding=pixels (embedding=default) to stay with obs=state."
+            "drop embedding=pixels (embedding=state) to stay with obs=state."
         )
     if obs == "pixels" and embedding != "pixels" and agent != "pixel_td3":
         user = f"agent={agent}" if agent is not None else "the embedding"
@@ -263,6 +275,12 @@ class Agent:
     plan_returns: PlanReturns | None  # DynE-TD3 only: the data side of eq. 4
     stored_keys: tuple  # the entries the replay buffer keeps
 
+    def transitions(self, batch: TensorDictBase) -> TensorDictBase | None:
+        """The replay entries of a collected batch: raw steps (TD3), or DynE-TD3's plan
+        remainders (eq. 4's data side; ``None`` until a plan has ended), flattened."""
+        stored = batch if self.plan_returns is None else self.plan_returns(batch)
+        return None if stored is None else stored.reshape(-1).select(*self.stored_keys)
+
     def act_randomly(self, random: bool) -> None:
         """Collect the next batch with uniform actions (``agent.init_random_steps``) or not."""
         if isinstance(self.exploration_policy, Warmup):
@@ -401,6 +419,134 @@ def make_optimizers(cfg: DictConfig, loss: TD3Loss):
     critic = torch.optim.Adam(critic_params, lr=cfg.agent.lr_critic, **options)
     actor = torch.optim.Adam(trainable(loss.actor_network_params), lr=cfg.agent.lr_actor, **options)
     return critic, actor
+
+
+def make_update(
+    loss: TD3Loss,
+    critic_optimizer: torch.optim.Optimizer,
+    actor_optimizer: torch.optim.Optimizer,
+    target_updater: SoftUpdate,
+    policy_delay: int = 2,
+) -> Callable[[TensorDictBase, int], dict[str, torch.Tensor]]:
+    """One TD3 / DynE-TD3 update: a critic step, and every ``policy_delay`` updates an actor step
+    (eq. 5) followed by the soft target update (the reference updates targets with the actor)."""
+
+    def update(batch: TensorDictBase, index: int) -> dict[str, torch.Tensor]:
+        critic_loss, _ = loss.value_loss(batch)
+        critic_optimizer.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        critic_optimizer.step()
+        out = {"critic_loss": critic_loss.detach()}
+        if index % policy_delay == 0:
+            actor_loss, _ = loss.actor_loss(batch)
+            actor_optimizer.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            actor_optimizer.step()
+            target_updater.step()
+            out["actor_loss"] = actor_loss.detach()
+        return out
+
+    return update
+
+
+def make_update_step(cfg: DictConfig, agent, replay_buffer, critic_optimizer, actor_optimizer):
+    """The update and the replay sampling the script runs, per ``cfg.agent.update``:
+
+    - ``lean``: :class:`~dyne_torchrl.lean_update.LeanTD3Update` on the loss's parameters and a
+      :class:`~dyne_torchrl.lean_update.ReplaySampler` (the same maths, about 1.8x faster here);
+      ``agent.compile`` and, on CUDA, ``agent.cudagraphs`` apply to it;
+    - ``torchrl``: ``TD3Loss.value_loss`` / ``actor_loss`` + ``SoftUpdate`` on
+      ``replay_buffer.sample()`` (:func:`make_update`), for networks the lean path does not know;
+    - ``auto``: ``lean`` when the agent's networks are the MLPs of ``modules.agents``.
+
+    Returns ``(update, sample)``: ``update(sample(), index)`` is one update.
+    """
+    agent_cfg = cfg.agent
+    mode = agent_cfg.get("update", "auto")
+    if mode not in UPDATES:
+        raise ValueError(f"Unknown agent.update {mode!r}. Valid values: {', '.join(UPDATES)}.")
+    fast = {"compile": bool(agent_cfg.get("compile", False))}
+    fast["cudagraphs"] = bool(agent_cfg.get("cudagraphs", False))
+    if mode != "torchrl":
+        try:
+            update = LeanTD3Update(
+                agent.loss,
+                critic_optimizer,
+                actor_optimizer,
+                tau=agent_cfg.tau,
+                policy_delay=agent_cfg.policy_delay,
+                gamma=agent_cfg.gamma,
+                **fast,
+            )
+        except UnsupportedNetworkError:
+            if mode == "lean":
+                raise
+            log.info("agent.update=auto: these networks take the TorchRL update (TD3Loss).")
+        else:
+            roles = sampler_roles(update, agent.stored_keys)
+            return update, ReplaySampler(replay_buffer, roles, agent_cfg.batch_size)
+    if any(fast.values()):
+        flags = " and ".join(f"agent.{name}" for name, on in fast.items() if on)
+        raise ValueError(
+            f"{flags} apply to the lean update only (agent.update=lean, or auto with the MLP "
+            "agents of dyne_torchrl.modules.agents); set them to false for this agent."
+        )
+    update = make_update(
+        agent.loss, critic_optimizer, actor_optimizer, agent.target_updater, agent_cfg.policy_delay
+    )
+    return update, replay_buffer.sample
+
+
+def run_group(cfg: DictConfig) -> str:
+    """The variant a run belongs to, the same for all its seeds: env, obs, agent, iso kind,
+    target and weights (wandb's ``group``, so that a dashboard aggregates seeds)."""
+    parts = [cfg.env.name, cfg.obs.name]
+    agent = OmegaConf.select(cfg, "agent.name")
+    if agent is not None:
+        parts.append(agent)
+    iso = cfg.iso
+    if iso.kind is None or agent in ("td3", "pixel_td3"):
+        parts.append("iso-none")
+    else:
+        parts.append(
+            f"iso-{iso.kind}_{iso.target}_nud{iso.decoder_coeff:g}_nue{iso.encoder_coeff:g}"
+            + ("" if iso.get("reduction", "mean") == "mean" else f"_{iso.reduction}")
+        )
+    return "/".join(parts)
+
+
+def make_logger(cfg: DictConfig, run_dir: Path, experiment: str, job_type: str = "train"):
+    """TorchRL's CSV, wandb (offline unless configured) or TensorBoard logger under ``run_dir``.
+
+    A wandb run carries ``group`` (:func:`run_group`: its seeds are one group on a dashboard),
+    ``job_type``, tags (env, obs, agent, iso kind) and the full resolved config.
+    """
+    backend = cfg.logger.backend
+    if backend not in LOGGERS:
+        raise ValueError(f"Unknown logger {backend!r}. Valid loggers: {', '.join(LOGGERS)}.")
+    log_dir = Path(run_dir) / "logs"
+    if backend == "csv":
+        from torchrl.record.loggers.csv import CSVLogger
+
+        return CSVLogger(experiment, log_dir=str(log_dir))
+    if backend == "tensorboard":
+        from torchrl.record.loggers.tensorboard import TensorboardLogger
+
+        return TensorboardLogger(experiment, log_dir=str(log_dir))
+    from torchrl.record.loggers.wandb import WandbLogger
+
+    os.environ.setdefault("WANDB_SILENT", "true")
+    group = run_group(cfg)
+    return WandbLogger(
+        experiment,
+        offline=cfg.logger.mode != "online",
+        save_dir=str(run_dir),
+        project=cfg.logger.project,
+        config=OmegaConf.to_container(cfg, resolve=True),
+        group=group,
+        job_type=job_type,
+        tags=group.split("/"),
+    )
 
 
 def frozen(module: TensorDictModule) -> TensorDictModule:

@@ -21,6 +21,8 @@ from __future__ import annotations
 import csv
 import os
 import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -75,6 +77,44 @@ def refuse_overwrite(run_dir: Path, resume: bool) -> None:
         )
 
 
+@contextmanager
+def atomic_file(file: Path, suffix: str = ".tmp") -> Iterator[Path]:
+    """A temporary sibling of ``file`` to write in the block, renamed onto ``file`` when it ends:
+    at every instant ``file`` is the previous version or the new one, whole (a kill mid-write
+    leaves the previous). ``suffix`` ends the temporary name (writers that read the format from
+    it: ``".tmp.png"``)."""
+    file = Path(file)
+    tmp = file.with_name(f".{file.name}{suffix}")
+    try:
+        yield tmp
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    os.replace(tmp, file)
+
+
+def atomic_save(obj: Any, file: Path) -> None:
+    """``torch.save`` through :func:`atomic_file`."""
+    with atomic_file(file) as tmp:
+        torch.save(obj, tmp)
+
+
+def rng_state() -> dict[str, Any]:
+    """The CPU and CUDA RNG states (``rng``, ``cuda_rng``), for :func:`restore_rng`."""
+    return {
+        "rng": torch.get_rng_state(),
+        "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None,
+    }
+
+
+def restore_rng(state: dict[str, Any]) -> None:
+    """Set the RNG states :func:`rng_state` saved into ``state``."""
+    # A checkpoint is read onto the run's device; RNG states must be CPU byte tensors.
+    torch.set_rng_state(state["rng"].cpu())
+    if state.get("cuda_rng") is not None and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all([rng.cpu() for rng in state["cuda_rng"]])
+
+
 def training_state(
     modules: dict[str, Any], history: list[tuple[int, float]], **counters: int
 ) -> dict[str, Any]:
@@ -83,8 +123,7 @@ def training_state(
     evaluation history."""
     return {
         **{name: module.state_dict() for name, module in modules.items()},
-        "rng": torch.get_rng_state(),
-        "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None,
+        **rng_state(),
         **counters,
         "eval_history": history,
     }
@@ -96,10 +135,7 @@ def restore_training_state(
     """Load :func:`training_state`'s ``modules`` and RNG states back; return the history."""
     for name, module in modules.items():
         module.load_state_dict(state[name])
-    # The checkpoint is read onto the run's device; RNG states must be CPU byte tensors.
-    torch.set_rng_state(state["rng"].cpu())
-    if state.get("cuda_rng") is not None and torch.cuda.is_available():
-        torch.cuda.set_rng_state_all([rng.cpu() for rng in state["cuda_rng"]])
+    restore_rng(state)
     return [(int(step), float(value)) for step, value in state["eval_history"]]
 
 
@@ -162,10 +198,7 @@ def save_replay_rows(run_dir: Path, replay_buffer, saved: int) -> int:
         rows = replay_buffer.storage.get(torch.arange(start, written) % capacity)
         folder = Path(run_dir) / REPLAY
         folder.mkdir(parents=True, exist_ok=True)
-        final = folder / _chunk_name(start, written)
-        tmp = folder / f".{final.name}.tmp"
-        torch.save(rows.cpu().to_dict(), tmp)
-        os.replace(tmp, final)
+        atomic_save(rows.cpu().to_dict(), folder / _chunk_name(start, written))
     return written
 
 
@@ -206,12 +239,10 @@ def _drop_unneeded_chunks(run_dir: Path, written: int, capacity: int) -> None:
 
 def write_eval_log(run_dir: Path, history: list[tuple[int, float]]) -> None:
     """Rewrite ``eval.csv`` (columns ``step,return``) atomically from the full history."""
-    tmp = Path(run_dir) / f".{EVAL_LOG}.tmp"
-    with open(tmp, "w", newline="") as handle:
+    with atomic_file(Path(run_dir) / EVAL_LOG) as tmp, open(tmp, "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["step", "return"])
         writer.writerows((int(step), float(value)) for step, value in history)
-    os.replace(tmp, Path(run_dir) / EVAL_LOG)
 
 
 def read_eval_log(run_dir: Path) -> list[tuple[int, float]]:

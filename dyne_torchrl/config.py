@@ -253,8 +253,7 @@ class GeometryJobSchema(_JobSchema):
 
 def register_configs() -> None:
     """Store every schema in Hydra's ConfigStore (idempotent)."""
-    from dyne_torchrl.embedding_training import EmbeddingConfig
-    from dyne_torchrl.pixel_embedding import PixelEmbeddingConfig
+    from dyne_torchrl.embedding.config import EmbeddingConfig, PixelEmbeddingConfig
 
     store = ConfigStore.instance()
     store.store(name="base_config", node=ConfigSchema)
@@ -272,7 +271,7 @@ def register_configs() -> None:
     store.store(
         group="embedding",
         name="base_state_embedding",
-        node=_settings_schema("StateEmbeddingSchema", EmbeddingConfig, "default"),
+        node=_settings_schema("StateEmbeddingSchema", EmbeddingConfig, "state"),
     )
     store.store(
         group="embedding",

@@ -2,7 +2,7 @@
 
 For each isometric kind and weight ``nu`` (of the map ``iso.target`` names), the embedding is
 trained or reused from the cache and its recorded geometry
-(:mod:`dyne_torchrl.embedding_geometry`) becomes one row, beside the ``nu = 0`` row of the same
+(:mod:`dyne_torchrl.embedding.geometry`) becomes one row, beside the ``nu = 0`` row of the same
 encoder and seed. :func:`acting_nu` names, per kind, the smallest ``nu`` at which the map's own
 distortion is at most half its ``nu = 0`` value while the latent error stays acceptable.
 """
@@ -19,7 +19,8 @@ from typing import Any
 
 import torch
 
-from dyne_torchrl.embedding_training import EmbeddingConfig, train_or_load_embedding
+from dyne_torchrl.checkpoint import atomic_file
+from dyne_torchrl.embedding import EmbeddingConfig, train_or_load_embedding
 
 #: The map whose ``nu`` a sweep varies, by ``iso.target`` (iso-enc, ``both``, varies ``nu_e``
 #: and keeps the config's ``nu_d``).
@@ -145,12 +146,10 @@ def _number(value: float) -> str:
 
 def write_rows(rows: Sequence[dict[str, Any]], path: Path) -> None:
     """The rows as CSV, written atomically."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", newline="") as handle:
+    with atomic_file(path) as tmp, open(tmp, "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=["kind", "target", "nu", "seed", *COLUMNS])
         writer.writeheader()
         writer.writerows(rows)
-    os.replace(tmp, path)
 
 
 def plot_rows(rows: Sequence[dict[str, Any]], path: Path) -> None:
@@ -191,7 +190,6 @@ def plot_rows(rows: Sequence[dict[str, Any]], path: Path) -> None:
         axis.set_title(title, fontsize=10)
         axis.legend(fontsize=8)
     figure.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    figure.savefig(tmp, dpi=110)
+    with atomic_file(path, ".tmp.png") as tmp:
+        figure.savefig(tmp, dpi=110)
     plt.close(figure)
-    os.replace(tmp, path)

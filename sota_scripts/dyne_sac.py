@@ -31,6 +31,7 @@ from dyne_torchrl.builders import (
     check_observation,
     make_embedding,
     make_latent_env,
+    make_logger,
     make_sac,
     resolve_device,
 )
@@ -50,7 +51,6 @@ from dyne_torchrl.training import (
     configure_torch,
     evaluate,
     log_metrics,
-    make_logger,
 )
 
 log = logging.getLogger("dyne_sac")

@@ -20,7 +20,7 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from dyne_torchrl.config import check_config
-from dyne_torchrl.embedding_training import EmbeddingConfig
+from dyne_torchrl.embedding import EmbeddingConfig
 from dyne_torchrl.geometry_sweep import (
     acting_nu,
     geometry_rows,

@@ -1,9 +1,10 @@
 """Train a DynE action embedding and decoder, or reuse the cached one (SPEC §2-3); with
-``obs=pixels embedding=pixels``, the SA-DynE embedding from pixels and its decoder (SPEC §6).
+``obs=pixels`` (which selects ``embedding=pixels``), the SA-DynE embedding from pixels and its
+decoder (SPEC §6).
 
 python sota_scripts/train_embedding.py                      # ReacherVertical, no iso
 python sota_scripts/train_embedding.py env=reacher_turn iso=iso seed=1
-python sota_scripts/train_embedding.py obs=pixels embedding=pixels
+python sota_scripts/train_embedding.py obs=pixels
 """
 
 from __future__ import annotations
@@ -15,15 +16,16 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from dyne_torchrl.builders import check_observation
+from dyne_torchrl.builders import check_observation, make_logger
 from dyne_torchrl.config import check_config
-from dyne_torchrl.embedding_training import (
+from dyne_torchrl.embedding import (
     EmbeddingConfig,
+    PixelEmbeddingConfig,
     embedding_figures,
     train_or_load_embedding,
+    train_or_load_pixel_embedding,
 )
-from dyne_torchrl.pixel_embedding import PixelEmbeddingConfig, train_or_load_pixel_embedding
-from dyne_torchrl.training import close_logger, configure_torch, log_metrics, make_logger
+from dyne_torchrl.training import close_logger, configure_torch, log_metrics
 
 logger = logging.getLogger(__name__)
 

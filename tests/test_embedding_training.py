@@ -9,10 +9,9 @@ import torch
 from hydra import compose, initialize_config_dir
 from tensordict import TensorDict
 
-from dyne_torchrl import embedding_training
 from dyne_torchrl.artifacts import ArtifactError
 from dyne_torchrl.data.windows import delta_code, generate_windows, make_window_dataset
-from dyne_torchrl.embedding_training import EmbeddingConfig, train_or_load_embedding
+from dyne_torchrl.embedding import EmbeddingConfig, stages, train_or_load_embedding
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -91,8 +90,8 @@ def test_artifacts_are_reused(trained, cache, monkeypatch):
     def no_training(*args, **kwargs):
         raise AssertionError("a cached stage was retrained")
 
-    monkeypatch.setattr(embedding_training, "train_encoder", no_training)
-    monkeypatch.setattr(embedding_training, "train_decoder", no_training)
+    monkeypatch.setattr(stages, "train_encoder", no_training)
+    monkeypatch.setattr(stages, "train_decoder", no_training)
     again = train_or_load_embedding(TINY, cache)
     assert (again.encoder_dir, again.decoder_dir) == (trained.encoder_dir, trained.decoder_dir)
     for name in ("encoder", "predictor", "decoder"):
@@ -108,7 +107,7 @@ def test_decoder_variants_share_the_encoder(trained, cache, monkeypatch):
     def no_encoder_training(*args, **kwargs):
         raise AssertionError("the DynE encoder should be shared")
 
-    monkeypatch.setattr(embedding_training, "train_encoder", no_encoder_training)
+    monkeypatch.setattr(stages, "train_encoder", no_encoder_training)
     squared = train_or_load_embedding(replace(TINY, norm="squared", **BRIEF), cache)
     assert squared.encoder_dir == trained.encoder_dir
     assert squared.decoder_dir != trained.decoder_dir
@@ -226,7 +225,7 @@ def test_window_batches_follow_torchrls_sampler_without_replacement():
     from tensordict import TensorDict
     from torchrl.data import SamplerWithoutReplacement, TensorDictReplayBuffer, TensorStorage
 
-    from dyne_torchrl.embedding_training import WindowBatches
+    from dyne_torchrl.embedding.fit import WindowBatches
 
     windows = TensorDict(
         {"index": torch.arange(300), "nested": {"x": torch.randn(300, 4, 2)}}, batch_size=[300]

@@ -4,14 +4,14 @@ import torch
 from hydra import compose, initialize_config_dir
 from PIL import Image
 
-from dyne_torchrl import pixel_embedding as pixel_embedding_module
 from dyne_torchrl.data.pixel_windows import make_pixel_window_dataset
-from dyne_torchrl.objectives.state_action import StateActionDynELoss
-from dyne_torchrl.pixel_embedding import (
+from dyne_torchrl.embedding import pixels, stages
+from dyne_torchrl.embedding.pixels import (
     PixelEmbeddingConfig,
     train_or_load_pixel_embedding,
     train_state_action_dyne,
 )
+from dyne_torchrl.objectives.state_action import StateActionDynELoss
 
 # Two episodes of 12 steps at 32x32, small networks, a few steps: seconds on one core.
 TINY = PixelEmbeddingConfig(
@@ -49,7 +49,7 @@ def test_one_epoch_lowers_the_loss_and_writes_a_png(tmp_path):
             return StateActionDynELoss(model)(batch)["loss_reconstruction"].item()
 
     torch.manual_seed(TINY.seed)
-    before = reconstruction(pixel_embedding_module._make_model(TINY, data.action_dim))
+    before = reconstruction(pixels.make_model(TINY, data.action_dim))
     model, history = train_state_action_dyne(TINY, data, torch.device("cpu"), tmp_path)
     assert reconstruction(model) < before
     assert len(history) == 1 and history[0]["epoch"] == 1
@@ -72,8 +72,8 @@ def test_artifacts_are_built_once_and_reloaded(tmp_path, monkeypatch):
     def no_training(*args, **kwargs):
         raise AssertionError("the cached model should have been used")
 
-    monkeypatch.setattr(pixel_embedding_module, "train_state_action_dyne", no_training)
-    monkeypatch.setattr(pixel_embedding_module, "train_decoder", no_training)
+    monkeypatch.setattr(pixels, "train_state_action_dyne", no_training)
+    monkeypatch.setattr(stages, "train_decoder", no_training)
     again = train_or_load_pixel_embedding(TINY, tmp_path)
     assert again.model_dir == first.model_dir and again.decoder_dir == first.decoder_dir
     for name, value in first.model.state_dict().items():
@@ -92,7 +92,7 @@ def test_the_pixels_config_group_holds_the_defaults():
         cfg = compose("config", overrides=["embedding=pixels", "obs=pixels", "env=reacher_turn"])
     config = PixelEmbeddingConfig.from_hydra(cfg)
     assert config == PixelEmbeddingConfig(task="reacher_turn")
-    assert config.action_config().lr == 3e-4 and config.iso is None
+    assert config.lr == 3e-4 and config.iso is None
 
 
 def test_a_killed_training_resumes_after_its_last_epoch(tmp_path):

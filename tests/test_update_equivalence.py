@@ -11,10 +11,15 @@ import torch.nn.functional as F
 from hydra import compose, initialize_config_dir
 from tensordict import TensorDict
 
-from dyne_torchrl.builders import make_agent, make_optimizers, make_replay_buffer, make_rl_env
+from dyne_torchrl.builders import (
+    make_agent,
+    make_optimizers,
+    make_replay_buffer,
+    make_rl_env,
+    make_update_step,
+)
 from dyne_torchrl.modules.action_embedding import ActionDecoder
 from dyne_torchrl.modules.agents import Critic
-from dyne_torchrl.training import make_update_step
 
 B, OBS, LATENT, K, MAX_E = 64, 11, 2, 4, 3.0
 CONF_DIR = str(Path(__file__).resolve().parents[1] / "conf")

@@ -1,8 +1,9 @@
 # SA-DynE from pixels (SPEC §6) and its action decoder (SPEC §3), with the reference's settings.
 # Read by PixelEmbeddingConfig.from_hydra together with env (task, episode length) and
-# obs=pixels (image_size, frame_stack). Select with: embedding=pixels obs=pixels
+# obs=pixels (image_size, frame_stack). obs=pixels selects it (the group follows obs).
 defaults:
   - base_pixel_embedding  # the typed schema (dyne_torchrl.config)
+  - /embedding_parts/decoder@_here_  # decoder d_a (eq. 3), shared with state.yaml
   - _self_
 
 name: pixels
@@ -25,10 +26,3 @@ hidden: 400
 layers: 1                   # hidden layers of e_a after its input layer
 predicted_frames: 2         # last frames of the stack at t+k that are predicted
 render_windows: 8           # rows of the per-epoch reconstruction PNG
-# action decoder d_a (eq. 3), trained against the frozen e_a
-stats_batches: 1000
-dec_layers: 1
-decoder_epochs: 10
-decoder_steps_per_epoch: 1000
-eta: 1e-4
-norm: reference

@@ -8,7 +8,7 @@ from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 from torchrl.objectives.value import TD0Estimator
 
-from dyne_torchrl.embedding_training import EmbeddingConfig, train_or_load_embedding
+from dyne_torchrl.embedding import EmbeddingConfig, train_or_load_embedding
 from dyne_torchrl.envs import ActionSequenceDecode, StateEncoderTransform, make_env
 from dyne_torchrl.modules.action_embedding import ActionDecoder
 from dyne_torchrl.modules.state_action import StateEncoder

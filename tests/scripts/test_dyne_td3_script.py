@@ -17,7 +17,7 @@ from hydra.errors import HydraException
 
 from dyne_torchrl.builders import make_replay_buffer
 from dyne_torchrl.checkpoint import load_checkpoint, read_eval_log
-from dyne_torchrl.embedding_training import EmbeddingConfig, train_or_load_embedding
+from dyne_torchrl.embedding import EmbeddingConfig, train_or_load_embedding
 
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "sota_scripts" / "dyne_td3.py"

@@ -15,9 +15,9 @@ from PIL import Image
 from test_dyne_td3_script import ROOT, TINY_AGENT, _config, _script
 from torchrl.envs.utils import check_env_specs
 
-from dyne_torchrl import pixel_embedding
 from dyne_torchrl.builders import check_agent, make_agent, make_rl_env
 from dyne_torchrl.checkpoint import read_eval_log
+from dyne_torchrl.embedding import pixels, stages
 from dyne_torchrl.modules.state_action import StateEncoder
 
 # 32x32 frames, two episodes of data, small SA-DynE networks, one epoch: seconds on one core.
@@ -93,8 +93,8 @@ def test_pixel_td3_sees_uint8_pixels_through_trained_encoders():
 @pytest.mark.parametrize(
     ("overrides", "message"),
     [
-        (["obs=pixels", "agent=td3"], "add embedding=pixels"),
-        (["obs=pixels", "agent=dyne_td3", "embedding=default"], "add embedding=pixels"),
+        (["obs=pixels", "agent=td3", "embedding=state"], "add embedding=pixels"),
+        (["obs=pixels", "agent=dyne_td3", "embedding=state"], "add embedding=pixels"),
         (["embedding=pixels", "agent=dyne_td3"], "add obs=pixels"),
         (["agent=pixel_td3"], "agent=pixel_td3 is TD3 on raw pixels: add obs=pixels"),
         # The script's typed schema check (dyne_torchrl.config) refuses these first, naming
@@ -104,7 +104,7 @@ def test_pixel_td3_sees_uint8_pixels_through_trained_encoders():
             "Valid agents: td3, dyne_td3, pixel_td3|agent.name=ppo is not one of the valid",
         ),
         (["obs.name=depth"], "Valid values: state, pixels|obs.name=depth is not one of the valid"),
-        (["embedding.name=other"], "Valid values: default, pixels"),
+        (["embedding.name=other"], "Valid values: state, pixels"),
     ],
 )
 def test_config_checks_name_the_fix(overrides, message, tmp_path):
@@ -147,8 +147,8 @@ def test_tiny_pixel_runs(agent, extra, tmp_path, cache_dir, monkeypatch):
     def no_training(*args, **kwargs):
         raise AssertionError("the cached pixel embedding should have been reused")
 
-    monkeypatch.setattr(pixel_embedding, "train_state_action_dyne", no_training)
-    monkeypatch.setattr(pixel_embedding, "train_decoder", no_training)
+    monkeypatch.setattr(pixels, "train_state_action_dyne", no_training)
+    monkeypatch.setattr(stages, "train_decoder", no_training)
     again = _script().run(cfg, tmp_path / "again")
     assert again == pytest.approx(final)  # same seed, same embedding: the same run
     assert not (tmp_path / "again" / "renders").exists()

@@ -247,7 +247,7 @@ import logging, sys, time
 from pathlib import Path
 import torch
 from hydra import compose, initialize_config_dir
-from dyne_torchrl.embedding_training import EmbeddingConfig, train_or_load_embedding
+from dyne_torchrl.embedding import EmbeddingConfig, train_or_load_embedding
 
 logging.basicConfig(level=logging.INFO, force=True)  # an import already added a handler
 with initialize_config_dir(config_dir=sys.argv[1], version_base=None):

@@ -14,6 +14,8 @@ same task are measured at the same points.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
@@ -119,3 +121,13 @@ def decoder_geometry(
         figures["delta_action_mean"] = float(delta.mean())
         figures["delta_action_max"] = float(delta.max())
     return figures
+
+
+def embedding_figures(geometry: Mapping[str, Mapping[str, float]]) -> dict[str, float]:
+    """An embedding's ``geometry`` (per stage) as flat logger metrics
+    ``embedding/<stage>/<name>``."""
+    return {
+        f"embedding/{stage}/{name}": value
+        for stage, figures in geometry.items()
+        for name, value in figures.items()
+    }

@@ -1,0 +1,32 @@
+"""The action embeddings, from states (DynE, SPEC §2-3) and from pixels (SA-DynE, SPEC §6).
+
+- :mod:`~dyne_torchrl.embedding.config`: the settings, one family (what both share, then each
+  one's) and their cache keys;
+- :mod:`~dyne_torchrl.embedding.fit`: the training loop every stage runs (batches, epochs, hooks);
+- :mod:`~dyne_torchrl.embedding.stages`: DynE's encoder stage (eq. 1-2, 8) and the decoder stage
+  both embeddings use (eq. 3, 10);
+- :mod:`~dyne_torchrl.embedding.state` / :mod:`~dyne_torchrl.embedding.pixels`: train, cache and
+  reload each embedding (``train_or_load_*``);
+- :mod:`~dyne_torchrl.embedding.files`: what an artifact holds; :mod:`~.geometry`: the geometry
+  every encoder and decoder artifact records.
+"""
+
+from dyne_torchrl.embedding.config import (
+    ActionEmbeddingSettings,
+    EmbeddingConfig,
+    PixelEmbeddingConfig,
+)
+from dyne_torchrl.embedding.geometry import embedding_figures
+from dyne_torchrl.embedding.pixels import TrainedPixelEmbedding, train_or_load_pixel_embedding
+from dyne_torchrl.embedding.state import TrainedEmbedding, train_or_load_embedding
+
+__all__ = [
+    "ActionEmbeddingSettings",
+    "EmbeddingConfig",
+    "PixelEmbeddingConfig",
+    "TrainedEmbedding",
+    "TrainedPixelEmbedding",
+    "embedding_figures",
+    "train_or_load_embedding",
+    "train_or_load_pixel_embedding",
+]

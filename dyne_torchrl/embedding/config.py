@@ -1,0 +1,329 @@
+"""The settings of an action embedding, one family: what both embeddings share, then each one's.
+
+:class:`ActionEmbeddingSettings` holds what the state embedding (DynE, SPEC §2) and the pixel one
+(SA-DynE, SPEC §6) have in common: the task and its random-behaviour dataset, the encoder stage's
+batching, the action decoder stage (d_a, eq. 3, SPEC §3) and the isometric regularizer (eq. 8 on
+the encoder mean, eq. 10 on the decoder). :class:`EmbeddingConfig` and
+:class:`PixelEmbeddingConfig` add their encoder stage. Each field is declared once; the Hydra
+schema of ``conf/embedding`` is derived from these classes (``dyne_torchrl.config``).
+
+Each stage's cache key (``*_key``) lists the settings that determine it, so the encoder key
+leaves out every decoder setting: all decoder variants (e.g. the seed's iso-on-decoder runs)
+share one encoder and differ only in their decoder.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+from dyne_torchrl.data.pixel_windows import pixel_window_dataset_key
+from dyne_torchrl.data.windows import window_dataset_key
+
+#: Bump when training changes in a way that makes old model artifacts stale.
+FORMAT_VERSION = 1
+
+#: Which maps each value of ``iso.target`` regularizes.
+ISO_TARGETS = {"decoder": ("decoder",), "encoder": ("encoder",), "both": ("encoder", "decoder")}
+
+#: ``iso.latent_metric``: the metric of the latent space in which isometry is measured.
+#: ``whitened``: the identity on the decoder's input ``w = (z - m) / s`` (the seed's code, which
+#: regularizes the decoder alone); ``raw``: the identity on the encoder's output ``z``, the only
+#: latent metric known while the encoder trains (its statistics come after), so the decoder then
+#: uses ``G = diag(s^2)`` on ``w``, the pullback of that metric. ``auto`` picks ``whitened`` for
+#: ``iso.target=decoder`` and ``raw`` when the encoder is regularized (alone or with the decoder,
+#: iso-enc), so that both maps of iso-enc are isometric in one metric.
+LATENT_METRICS = ("auto", "whitened", "raw")
+
+#: The action box of every task is [-1, 1]^action_dim: the encoder's "box" sampling range for
+#: the isometric loss.
+ACTION_BOUND = 1.0
+
+#: The settings of the action decoder stage (SPEC §3), in its cache key.
+DECODER_SETTINGS = (
+    "hidden",
+    "dec_layers",
+    "decoder_epochs",
+    "decoder_steps_per_epoch",
+    "batch_size",
+    "lr",
+    "eta",
+    "norm",
+    "stats_batches",
+)
+
+
+@dataclass(frozen=True)
+class ActionEmbeddingSettings:
+    """What every action embedding is made with; defaults are SPEC §2-3's.
+
+    Attributes:
+        task: the task name (``conf/env``'s ``name``).
+        seed: seeds the dataset, the initializations and the batch sampling.
+        k: actions per window (the reference's ``traj_len``).
+        dataset_size: windows in the random-behaviour dataset.
+        data_envs: batched envs used to generate it.
+        episode_steps: episode length of the task; episodes are cut into windows.
+        windows_per_epoch: ``windows_per_epoch // batch_size`` encoder steps an epoch, as in
+            the reference.
+        batch_size: windows (or latents) per step, both stages.
+        lr: Adam learning rate, both stages (the encoder's Adam uses amsgrad).
+        hidden, layers: width and hidden layers (after the input layer) of e_a (and f).
+        dec_layers: hidden layers of d_a (same width).
+        decoder_epochs, decoder_steps_per_epoch: decoder training length.
+        eta: norm weight of eq. 3; ``norm``: ``"reference"`` or ``"squared"`` (DecoderLoss).
+        stats_batches: batches encoded for the latent statistics.
+        iso: the ``iso`` config group as a dict (``kind``, ``target``, ``decoder_coeff``,
+            ``encoder_coeff``, ``sampling``, ...), or None when ``iso.kind`` is null.
+    """
+
+    task: str
+    seed: int = 0
+    k: int = 4
+    dataset_size: int = 100_000
+    data_envs: int = 100
+    episode_steps: int = 100
+    windows_per_epoch: int = 10_000
+    batch_size: int = 128
+    lr: float = 1e-4
+    hidden: int = 400
+    layers: int = 1
+    dec_layers: int = 1
+    decoder_epochs: int = 10
+    decoder_steps_per_epoch: int = 1000
+    eta: float = 1e-4
+    norm: str = "reference"
+    stats_batches: int = 1000
+    iso: Mapping[str, Any] | None = None
+
+    def __post_init__(self) -> None:
+        if self.iso is None:
+            return
+        if self.iso.get("target") not in ISO_TARGETS:
+            raise ValueError(
+                f"iso.target must be one of {sorted(ISO_TARGETS)}, got {self.iso.get('target')!r}."
+            )
+        metric = self.iso.get("latent_metric", "auto")
+        if metric not in LATENT_METRICS:
+            raise ValueError(
+                f"iso.latent_metric must be one of {list(LATENT_METRICS)}, got {metric!r}."
+            )
+        if metric == "whitened" and "encoder" in ISO_TARGETS[self.iso["target"]]:
+            raise ValueError(
+                f"iso.latent_metric=whitened cannot apply to the encoder (iso.target="
+                f"{self.iso['target']}): its whitening is known only after it is trained. Use "
+                "iso.latent_metric=raw (or auto)."
+            )
+
+    @classmethod
+    def from_hydra(cls, cfg: DictConfig):
+        """Reads the ``env``, ``embedding`` and ``iso`` groups and ``seed`` of a Hydra config."""
+        return cls(**hydra_settings(cfg))
+
+    def latent_metric(self) -> str:
+        """``"whitened"`` or ``"raw"``: ``iso.latent_metric`` with ``auto`` resolved."""
+        metric = "auto" if self.iso is None else self.iso.get("latent_metric", "auto")
+        if metric != "auto":
+            return metric
+        return "whitened" if self.iso is None or self.iso["target"] == "decoder" else "raw"
+
+    def without_decoder_iso(self):
+        """The same embedding with ``nu_d = 0``: the decoder the regularized one is compared
+        with (same encoder, iso on the encoder kept)."""
+        if self.iso_for("decoder") is None:
+            return self
+        iso = None
+        if self.iso_for("encoder") is not None:
+            iso = {**self.iso, "target": "encoder", "latent_metric": "raw"}
+        return replace(self, iso=iso)
+
+    def iso_for(self, target: str) -> Mapping[str, Any] | None:
+        """The iso settings if they regularize ``target`` (``"encoder"``/``"decoder"``)."""
+        if self.iso is None or target not in ISO_TARGETS[self.iso["target"]]:
+            return None
+        return self.iso
+
+    def iso_key(self, target: str) -> dict[str, Any] | None:
+        """The iso settings that change ``target``'s training, for its cache key.
+
+        Leaves out ``iso.target`` and the other map's coefficient: iso-enc (``target=both``)
+        and iso on the encoder alone train the same encoder, and changing ``decoder_coeff``
+        must not retrain it.
+        """
+        iso = self.iso_for(target)
+        if iso is None:
+            return None
+        other = "decoder" if target == "encoder" else "encoder"
+        key = {"sampling": "data"}  # IsometricLoss's default, so that omitting it is the same
+        key.update({k: v for k, v in iso.items() if k not in ("target", f"{other}_coeff")})
+        # Settings added later enter a key only away from their defaults, so that the
+        # artifacts made before they existed keep their keys.
+        key.pop("latent_metric", None)
+        if target == "decoder" and self.latent_metric() == "raw":
+            key["latent_metric"] = "raw"  # the encoder is always measured in raw z
+        if key.get("reduction", "mean") == "mean":
+            key.pop("reduction", None)
+        return key
+
+    def decoder_settings_key(self) -> dict[str, Any]:
+        return {name: getattr(self, name) for name in DECODER_SETTINGS}
+
+
+@dataclass(frozen=True)
+class EmbeddingConfig(ActionEmbeddingSettings):
+    """DynE from states (SPEC §2): e_a and the dynamics predictor f, then d_a.
+
+    Attributes (beyond :class:`ActionEmbeddingSettings`'):
+        encoder_epochs: encoder training length.
+        alpha: KL weight of eq. 2.
+        predictor_state: ``"reference"`` (whitened row 0, a constant) or ``"real"`` (s_t).
+    """
+
+    encoder_epochs: int = 50
+    alpha: float = 1e-4
+    predictor_state: str = "reference"
+
+    def data_key(self) -> dict[str, Any]:
+        return window_dataset_key(
+            self.task,
+            k=self.k,
+            size=self.dataset_size,
+            seed=self.seed,
+            num_envs=self.data_envs,
+            episode_steps=self.episode_steps,
+        )
+
+    def encoder_key(self) -> dict[str, Any]:
+        """What determines e_a and f: the data, their own settings, iso on the encoder."""
+        names = (
+            "encoder_epochs",
+            "windows_per_epoch",
+            "batch_size",
+            "lr",
+            "alpha",
+            "hidden",
+            "layers",
+            "predictor_state",
+        )
+        return {
+            "format": FORMAT_VERSION,
+            "data": self.data_key(),
+            "seed": self.seed,
+            "encoder": {name: getattr(self, name) for name in names},
+            "iso": self.iso_key("encoder"),
+        }
+
+    def decoder_key(self) -> dict[str, Any]:
+        """What determines d_a: the encoder, its own settings, iso on the decoder."""
+        return {
+            "format": FORMAT_VERSION,
+            "encoder": self.encoder_key(),
+            "decoder": self.decoder_settings_key(),
+            "iso": self.iso_key("decoder"),
+        }
+
+
+@dataclass(frozen=True)
+class PixelEmbeddingConfig(ActionEmbeddingSettings):
+    """SA-DynE from pixels (SPEC §6): e_s, e_a and the frame predictor, then d_a.
+
+    Attributes (beyond :class:`ActionEmbeddingSettings`'):
+        lr: 3e-4, the reference's pixel script (both stages).
+        stride, warmup_steps: the pixel dataset (see
+            :func:`~dyne_torchrl.data.pixel_windows.make_pixel_window_dataset`).
+        image_size, frame_stack: the observation (``conf/obs/pixels.yaml``).
+        epochs: SA-DynE training length.
+        state_kl, action_kl: KL weights; ``kl_period``, ``kl_constant_after``: their sawtooth.
+        state_embed_dim, predicted_frames: the networks (with ``hidden`` and ``layers``).
+        render_windows: rows of the reconstruction PNGs (not part of any cache key).
+    """
+
+    lr: float = 3e-4
+    stride: int | None = None
+    warmup_steps: int = 0
+    image_size: int = 64
+    frame_stack: int = 4
+    epochs: int = 200
+    state_kl: float = 5e-7
+    action_kl: float = 5e-7
+    kl_period: int = 100
+    kl_constant_after: int = 400
+    state_embed_dim: int = 100
+    predicted_frames: int = 2
+    render_windows: int = 8
+
+    @classmethod
+    def from_hydra(cls, cfg: DictConfig) -> PixelEmbeddingConfig:
+        """Reads the ``env``, ``obs``, ``embedding`` (``pixels``), ``iso`` groups and ``seed``."""
+        return cls(
+            image_size=cfg.obs.image_size, frame_stack=cfg.obs.frame_stack, **hydra_settings(cfg)
+        )
+
+    @property
+    def window_stride(self) -> int:
+        return self.k if self.stride is None else self.stride
+
+    def data_key(self) -> dict[str, Any]:
+        return pixel_window_dataset_key(
+            self.task,
+            k=self.k,
+            size=self.dataset_size,
+            stride=self.window_stride,
+            seed=self.seed,
+            num_envs=self.data_envs,
+            episode_steps=self.episode_steps,
+            warmup_steps=self.warmup_steps,
+            image_size=self.image_size,
+        )
+
+    def model_key(self) -> dict[str, Any]:
+        """What determines e_s, e_a and the frame predictor."""
+        names = (
+            "frame_stack",
+            "epochs",
+            "windows_per_epoch",
+            "batch_size",
+            "lr",
+            "state_kl",
+            "action_kl",
+            "kl_period",
+            "kl_constant_after",
+            "state_embed_dim",
+            "hidden",
+            "layers",
+            "predicted_frames",
+        )
+        return {
+            "format": FORMAT_VERSION,
+            "data": self.data_key(),
+            "seed": self.seed,
+            "model": {name: getattr(self, name) for name in names},
+            "iso": self.iso_key("encoder"),
+        }
+
+    def decoder_key(self) -> dict[str, Any]:
+        """What determines d_a: the SA-DynE model, the decoder settings, iso on the decoder."""
+        return {
+            "format": FORMAT_VERSION,
+            "model": self.model_key(),
+            "decoder": self.decoder_settings_key(),
+            "iso": self.iso_key("decoder"),
+        }
+
+
+def hydra_settings(cfg: DictConfig) -> dict[str, Any]:
+    """The embedding settings a Hydra config holds: the ``embedding`` group, the task, its
+    episode length and the seed, and the ``iso`` group (None when it regularizes nothing)."""
+    embedding = OmegaConf.to_container(cfg.embedding, resolve=True)
+    embedding.pop("name", None)  # the group's option, not a setting
+    iso = OmegaConf.to_container(cfg.iso, resolve=True) if "iso" in cfg else None
+    return {
+        "task": cfg.env.name,
+        "seed": cfg.seed,
+        "episode_steps": cfg.env.max_episode_steps,
+        "iso": iso if iso and iso.get("kind") is not None else None,
+        **embedding,
+    }

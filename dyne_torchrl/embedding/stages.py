@@ -1,0 +1,169 @@
+"""The stages of the state embedding (DynE, SPEC §2-3) and the decoder stage both embeddings use.
+
+- encoder: e_a and the dynamics predictor f under :class:`~dyne_torchrl.objectives.dyne.DynELoss`
+  (eq. 1-2), plus the isometric loss on the encoder mean (eq. 8) when configured;
+- decoder: d_a under :class:`~dyne_torchrl.objectives.decoder.DecoderLoss` (eq. 3) against the
+  frozen e_a, on latents of the encoder's whitened marginal, plus the isometric loss on the
+  decoder (eq. 10) when configured. SA-DynE (``embedding.pixels``) trains its d_a with it too.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule, TensorDictModuleBase
+from torchrl.objectives import LossModule
+
+from dyne_torchrl.data.windows import WindowDataset
+from dyne_torchrl.embedding.config import ACTION_BOUND, ActionEmbeddingSettings, EmbeddingConfig
+from dyne_torchrl.embedding.fit import Stage, WindowBatches, fit
+from dyne_torchrl.modules.action_embedding import ActionDecoder, ActionEncoder, DynamicsPredictor
+from dyne_torchrl.objectives.decoder import DecoderLoss
+from dyne_torchrl.objectives.dyne import DynELoss
+from dyne_torchrl.objectives.isometric import IsometricLoss
+
+
+def isometric_losses(
+    config: ActionEmbeddingSettings,
+    target: str,
+    map_module: TensorDictModuleBase,
+    bound: float | torch.Tensor,
+    write_output: bool = False,
+) -> list[LossModule]:
+    """The isometric loss on ``map_module`` if ``config.iso`` regularizes ``target``, else none.
+
+    Args:
+        config: the embedding settings.
+        target: ``"encoder"`` (eq. 8, ``nu_e``) or ``"decoder"`` (eq. 10, ``nu_d``).
+        map_module: the encoder mean map or the decoder (one in_key, one out_key).
+        bound: half-width of the input box, used by ``sampling="box"``.
+        write_output: let the loss write ``map_module``'s output into the batch (for a loss
+            computed after it to reuse); only honoured with ``sampling="data"``.
+    """
+    iso = config.iso_for(target)
+    if iso is None:
+        return []
+    metric_in = None
+    if target == "decoder":
+        metric_in = decoder_metric(config, map_module)
+    return [
+        IsometricLoss(
+            map_module,
+            kind=iso["kind"],
+            coeff=iso[f"{target}_coeff"],
+            metric_in=metric_in,
+            sampling=iso.get("sampling", "data"),
+            reduction=iso.get("reduction", "mean"),
+            bound=bound,
+            write_output=write_output and iso.get("sampling", "data") == "data",
+        )
+    ]
+
+
+def decoder_metric(config: ActionEmbeddingSettings, decoder: ActionDecoder) -> torch.Tensor | None:
+    """``G`` on the decoder's input ``w`` for ``iso.latent_metric`` (see ``LATENT_METRICS``):
+    None (identity) when whitened, ``diag(s^2)`` (the raw latent's metric) when raw."""
+    if config.latent_metric() == "whitened":
+        return None
+    return torch.diag(decoder.latent_std.square())
+
+
+def encoder_stage(
+    config: EmbeddingConfig, data: WindowDataset, device: torch.device
+) -> tuple[ActionEncoder, DynamicsPredictor, Stage]:
+    """e_a and f, untrained, with eq. 1-2 (and eq. 8 when iso targets the encoder)."""
+    encoder = ActionEncoder(
+        data.action_dim, config.k, hidden=config.hidden, layers=config.layers
+    ).to(device)
+    predictor = DynamicsPredictor(
+        data.state_dim, encoder.embed_dim, hidden=config.hidden, layers=config.layers
+    ).to(device)
+    losses = [
+        DynELoss(encoder, predictor, alpha=config.alpha),
+        *isometric_losses(config, "encoder", encoder.mean_map(), ACTION_BOUND),
+    ]
+    optimizer = torch.optim.Adam(
+        [*encoder.parameters(), *predictor.parameters()], lr=config.lr, amsgrad=True
+    )
+    sampler = WindowBatches(data.windows, config.batch_size, config.seed, device)
+    return encoder, predictor, Stage(losses, optimizer, sampler.sample)
+
+
+def train_encoder(
+    config: EmbeddingConfig, data: WindowDataset, device: torch.device
+) -> tuple[ActionEncoder, DynamicsPredictor, dict[str, float]]:
+    """Trains e_a and f with eq. 1-2 (and eq. 8 when iso targets the encoder)."""
+    torch.manual_seed(config.seed)
+    encoder, predictor, stage = encoder_stage(config, data, device)
+    steps = config.windows_per_epoch // config.batch_size
+    return encoder, predictor, fit(stage, config.encoder_epochs, steps, "encoder")
+
+
+@torch.no_grad()
+def latent_statistics(
+    encoder_mean: TensorDictModule, sample: Callable[[], TensorDict], batches: int
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Mean and std per latent dimension of the encoder's marginal, and ``max |w|``.
+
+    ``w = (mu - mean) / std`` over ``batches`` data batches; the max over all dimensions bounds
+    the high-level action box.
+    """
+    key = encoder_mean.out_keys[0]
+    latents = torch.cat([encoder_mean(sample()).get(key) for _ in range(batches)])
+    mean, std = latents.mean(0), latents.std(0)
+    return mean, std, ((latents - mean) / std).abs().max()
+
+
+def decoder_stage(
+    config: ActionEmbeddingSettings,
+    encoder: ActionEncoder,
+    data: WindowDataset,
+    device: torch.device,
+) -> tuple[ActionDecoder, Stage]:
+    """d_a, untrained but with its latent statistics, with eq. 3 (and eq. 10 when iso targets
+    the decoder) against the frozen e_a."""
+    encoder_mean = encoder.mean_map()
+    sampler = WindowBatches(data.windows, config.batch_size, config.seed, device)
+    decoder = ActionDecoder(
+        encoder.action_dim,
+        config.k,
+        encoder.embed_dim,
+        hidden=config.hidden,
+        layers=config.dec_layers,
+    ).to(device)
+    decoder.set_latent_stats(*latent_statistics(encoder_mean, sampler.sample, config.stats_batches))
+    # The isometric loss runs first: its Jacobian pass computes d_a(w) anyway, and the
+    # reconstruction reuses it (the batch holds only latents, so nothing is overwritten).
+    iso_losses = isometric_losses(
+        config, "decoder", decoder, decoder.max_embedding, write_output=True
+    )
+    reuse = any(loss.write_output for loss in iso_losses)
+    losses = [
+        *iso_losses,
+        DecoderLoss(decoder, encoder_mean, eta=config.eta, norm=config.norm, reuse_decoded=reuse),
+    ]
+    latent_key = decoder.in_keys[0]
+
+    @torch.no_grad()
+    def sample_latents() -> TensorDict:
+        # The reference samples w from the encoder's whitened marginal, not from N(0, I).
+        latent = decoder.whiten(encoder_mean(sampler.sample()).get(encoder_mean.out_keys[0]))
+        return TensorDict({latent_key: latent}, batch_size=latent.shape[:1])
+
+    optimizer = torch.optim.Adam(decoder.parameters(), lr=config.lr)
+    return decoder, Stage(losses, optimizer, sample_latents)
+
+
+def train_decoder(
+    config: ActionEmbeddingSettings,
+    encoder: ActionEncoder,
+    data: WindowDataset,
+    device: torch.device,
+) -> tuple[ActionDecoder, dict[str, float]]:
+    """Trains d_a with eq. 3 (and eq. 10 when iso targets the decoder); e_a is frozen."""
+    torch.manual_seed(config.seed)
+    decoder, stage = decoder_stage(config, encoder, data, device)
+    metrics = fit(stage, config.decoder_epochs, config.decoder_steps_per_epoch, "decoder")
+    return decoder, metrics
