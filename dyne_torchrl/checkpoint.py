@@ -221,7 +221,7 @@ def load_replay_rows(run_dir: Path, replay_buffer, written: int) -> None:
         if rows.numel() > skip:
             replay_buffer.extend(rows[skip:].to(replay_buffer.storage.device))
     # The writer counts what it wrote since the buffer was made: restore the run's count.
-    writer = replay_buffer._writer
+    writer = replay_buffer.writer
     writer_state = writer.state_dict()
     writer_state.update({"_write_count": written, "_cursor": written % capacity})
     writer.load_state_dict(writer_state)

@@ -311,9 +311,12 @@ def _check_node(node: DictConfig, prefix: str, problems: list[str], root: bool =
         if name == "hydra" or name not in node:
             continue
         meta = spec.metadata
-        child = node._get_node(name)
-        if OmegaConf.is_missing(node, name) or not (meta or isinstance(child, DictConfig)):
-            continue  # nothing to check (and no interpolation to resolve, e.g. Hydra's paths)
+        if OmegaConf.is_missing(node, name):
+            continue
+        # Nothing to check, and no interpolation to resolve (e.g. Hydra's paths):
+        plain = OmegaConf.is_interpolation(node, name) or not isinstance(node[name], DictConfig)
+        if not meta and plain:
+            continue
         value = node[name]
         key = f"{prefix}{name}"
         if isinstance(value, DictConfig):

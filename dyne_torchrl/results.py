@@ -349,38 +349,3 @@ def markdown_table(
                 cells.append(f"{mean:.1f} [{low:.1f}, {high:.1f}] (n={seeds}{where})")
             lines.append(f"| {curve.variant} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
-
-
-def summarize(
-    sweep_dirs: Iterable[str | os.PathLike],
-    out_dir: str | os.PathLike,
-    steps: Sequence[int] = DEFAULT_STEPS,
-    name: str = "curves",
-    baseline: str = "DynE-TD3",
-    reps: int | None = None,
-    until: int | None = None,
-) -> tuple[Path, Path]:
-    """Plot the runs under ``sweep_dirs`` to ``<out_dir>/<name>.png``, their performance
-    profiles to ``<name>-profiles.png``, and tabulate them in ``<out_dir>/<name>.md`` (the
-    curves at ``steps``, then rliable's aggregate statistics against ``baseline``, see
-    :mod:`dyne_torchrl.statistics`, ``reps`` bootstrap resamples, default its ``REPS``);
-    return the curves' PNG and the table's path. ``until``: only the evaluations at or before
-    that step count, so that runs of different lengths compare over a common span."""
-    from dyne_torchrl.statistics import REPS, plot_performance_profiles, statistics_table
-
-    reps = REPS if reps is None else reps
-    runs = find_runs(sweep_dirs)
-    if until is not None:
-        runs = [truncated(run, until) for run in runs]
-        runs = [run for run in runs if len(run.steps)]
-    curves = learning_curves(runs)
-    png = plot_curves(curves, Path(out_dir) / f"{name}.png")
-    profiles = plot_performance_profiles(runs, Path(out_dir) / f"{name}-profiles.png", reps)
-    table = Path(out_dir) / f"{name}.md"
-    span = "" if until is None else f", evaluations up to step {until}"
-    header = f"![learning curves]({png.name})\n\n{len(runs)} runs{span}.\n\n"
-    stats = f"\n## Aggregate statistics\n\n![performance profiles]({profiles.name})\n\n"
-    table.write_text(
-        header + markdown_table(curves, steps) + stats + statistics_table(runs, baseline, reps=reps)
-    )
-    return png, table

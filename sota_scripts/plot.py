@@ -19,7 +19,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from dyne_torchrl.results import DEFAULT_STEPS, ResultsError, summarize
+from dyne_torchrl.report import summarize
+from dyne_torchrl.results import DEFAULT_STEPS, ResultsError
 
 
 def step_list(text: str) -> list[int]:

@@ -28,7 +28,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
 
-from dyne_torchrl.results import DEFAULT_STEPS, summarize
+from dyne_torchrl.report import summarize
+from dyne_torchrl.results import DEFAULT_STEPS
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = "sota_scripts/dyne_td3.py"

@@ -9,6 +9,7 @@ import pytest
 from omegaconf import OmegaConf
 
 from dyne_torchrl.checkpoint import write_eval_log
+from dyne_torchrl.report import summarize
 from dyne_torchrl.results import (
     VARIANTS,
     ResultsError,
@@ -16,7 +17,6 @@ from dyne_torchrl.results import (
     find_runs,
     learning_curves,
     markdown_table,
-    summarize,
     variant_name,
 )
 

@@ -7,8 +7,9 @@
   both embeddings use (eq. 3, 10);
 - :mod:`~dyne_torchrl.embedding.state` / :mod:`~dyne_torchrl.embedding.pixels`: train, cache and
   reload each embedding (``train_or_load_*``);
-- :mod:`~dyne_torchrl.embedding.files`: what an artifact holds; :mod:`~.geometry`: the geometry
-  every encoder and decoder artifact records.
+- :mod:`~dyne_torchrl.embedding.artifact`: what an artifact holds, and the decoder artifact
+  both embeddings share; :mod:`~dyne_torchrl.embedding.geometry`: the geometry every encoder and
+  decoder artifact records.
 """
 
 from dyne_torchrl.embedding.config import (

@@ -31,15 +31,8 @@ from dyne_torchrl.checkpoint import atomic_save, restore_rng, rng_state
 from dyne_torchrl.data.pixel_windows import PixelWindowDataset, make_pixel_window_dataset
 from dyne_torchrl.data.windows import WindowDataset
 from dyne_torchrl.embedding import stages
+from dyne_torchrl.embedding.artifact import cached_decoder, load_state, read_metrics, save_stage
 from dyne_torchrl.embedding.config import ACTION_BOUND, PixelEmbeddingConfig
-from dyne_torchrl.embedding.files import (
-    load_decoder_artifact,
-    load_state,
-    read_geometry,
-    read_metrics,
-    save_stage,
-    write_geometry,
-)
 from dyne_torchrl.embedding.fit import Stage, WindowBatches, fit, forked_rng
 from dyne_torchrl.embedding.geometry import decoder_geometry, encoder_geometry
 from dyne_torchrl.modules.action_embedding import ActionDecoder
@@ -271,25 +264,13 @@ def train_or_load_pixel_embedding(
             "decoder": decoder_geometry(decoder, encoder.mean_map(), actions),
         }
 
-    def build_decoder(path: Path) -> dict[str, Any]:
+    def decoder_windows() -> WindowDataset:
         # d_a only sees action sequences: the pixels are never read.
-        windows = WindowDataset(data().action_windows(), TensorDict())
-        start = time.perf_counter()
-        with forked_rng(device):
-            decoder, metrics = stages.train_decoder(config, encoder, windows, device)
-        metrics["seconds"] = time.perf_counter() - start
-        save_stage(path, config, metrics, decoder=decoder)
-        write_geometry(path, measure(decoder))
-        return {"action_dim": decoder.action_dim, "embed_dim": decoder.embed_dim}
+        return WindowDataset(data().action_windows(), TensorDict())
 
-    def load_decoder(path: Path, manifest: dict[str, Any]):
-        return load_decoder_artifact(path, manifest, config, device)
-
-    decoder, decoder_metrics, decoder_dir = build_or_load(
-        cache_dir, "sa_dyne_decoder", config.decoder_key(), build_decoder, load_decoder
+    decoder, decoder_metrics, decoder_dir, geometry = cached_decoder(
+        cache_dir, "sa_dyne_decoder", config, encoder, decoder_windows, measure, device
     )
-
-    geometry = read_geometry(decoder_dir, lambda: measure(decoder))
     model.requires_grad_(False)
     return TrainedPixelEmbedding(
         model=model,

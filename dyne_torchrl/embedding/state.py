@@ -22,15 +22,15 @@ import torch
 from dyne_torchrl.artifacts import build_or_load
 from dyne_torchrl.data.windows import make_window_dataset
 from dyne_torchrl.embedding import stages
-from dyne_torchrl.embedding.config import ACTION_BOUND, EmbeddingConfig
-from dyne_torchrl.embedding.files import (
-    load_decoder_artifact,
+from dyne_torchrl.embedding.artifact import (
+    cached_decoder,
     load_state,
     read_geometry,
     read_metrics,
     save_stage,
     write_geometry,
 )
+from dyne_torchrl.embedding.config import ACTION_BOUND, EmbeddingConfig
 from dyne_torchrl.embedding.fit import forked_rng
 from dyne_torchrl.embedding.geometry import decoder_geometry, encoder_geometry
 from dyne_torchrl.modules.action_embedding import ActionDecoder, ActionEncoder, DynamicsPredictor
@@ -135,23 +135,9 @@ def train_or_load_embedding(
             metric_in=stages.decoder_metric(config, decoder),
         )
 
-    def build_decoder(path: Path) -> dict[str, Any]:
-        windows = data()
-        start = time.perf_counter()
-        with forked_rng(device):
-            decoder, metrics = stages.train_decoder(config, encoder, windows, device)
-        metrics["seconds"] = time.perf_counter() - start
-        save_stage(path, config, metrics, decoder=decoder)
-        write_geometry(path, measure_decoder(decoder))
-        return {"action_dim": decoder.action_dim, "embed_dim": decoder.embed_dim}
-
-    def load_decoder(path: Path, manifest: dict[str, Any]):
-        return load_decoder_artifact(path, manifest, config, device)
-
-    decoder, decoder_metrics, decoder_dir = build_or_load(
-        cache_dir, "decoder", config.decoder_key(), build_decoder, load_decoder
+    decoder, decoder_metrics, decoder_dir, decoder_geom = cached_decoder(
+        cache_dir, "decoder", config, encoder, data, measure_decoder, device
     )
-    decoder_geom = read_geometry(decoder_dir, lambda: measure_decoder(decoder))
     # The decoder was trained against a frozen encoder; keep the returned one frozen too.
     encoder.requires_grad_(False)
     return TrainedEmbedding(

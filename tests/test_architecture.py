@@ -1,0 +1,102 @@
+"""The package's import graph: layers that import only downwards, no cycle, no private names.
+
+Read from the source (every ``import`` statement, function-local ones included), so a test run
+does not depend on what happens to be imported already.
+"""
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "dyne_torchrl"
+
+#: Lowest first. A part may import its own layer's and lower layers' parts, never a higher one's.
+LAYERS = [
+    {"artifacts", "checkpoint"},  # files: the artifact cache, run checkpoints, atomic writes
+    {"modules"},  # networks
+    {"envs"},  # TorchRL env glue over the tasks of envs/ (dyne_envs)
+    {"data"},  # random-behaviour datasets, plan returns
+    {"objectives"},  # the paper's equations as losses
+    {"embedding", "lean_update"},  # embedding training; the default TD3 update
+    {"config", "geometry_sweep", "training", "builders"},  # what the scripts assemble
+    {"results", "statistics", "report"},  # documents from finished runs
+    {"__init__"},
+]
+LAYER = {part: index for index, parts in enumerate(LAYERS) for part in parts}
+
+
+def _part(path: Path) -> str:
+    """The top-level part of the package a file belongs to (``embedding``, ``builders``...)."""
+    return path.relative_to(PACKAGE).with_suffix("").parts[0]
+
+
+def _imports(path: Path) -> list[tuple[str, list[str]]]:
+    """``(module, names)`` of every ``from dyne_torchrl... import names`` / ``import`` in a file."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("dyne_torchrl"):
+            found.append((node.module, [alias.name for alias in node.names]))
+        elif isinstance(node, ast.Import):
+            found += [(a.name, []) for a in node.names if a.name.startswith("dyne_torchrl")]
+    return found
+
+
+def _target(module: str, names: list[str]) -> str:
+    """The part an import reaches: ``dyne_torchrl.embedding.stages`` -> ``embedding``;
+    ``from dyne_torchrl import builders`` -> ``builders``."""
+    parts = module.split(".")[1:]
+    if parts:
+        return parts[0]
+    return names[0] if names else "__init__"
+
+
+def _edges() -> set[tuple[str, str]]:
+    edges = set()
+    for path in PACKAGE.rglob("*.py"):
+        for module, names in _imports(path):
+            targets = (
+                {_target(module, [name]) for name in names}
+                if module == "dyne_torchrl"
+                else {_target(module, names)}
+            )
+            edges |= {(_part(path), target) for target in targets if target != _part(path)}
+    return edges
+
+
+def test_every_part_has_a_layer():
+    parts = {_part(path) for path in PACKAGE.rglob("*.py")}
+    assert parts <= set(LAYER), f"give these a layer in LAYERS: {sorted(parts - set(LAYER))}"
+
+
+@pytest.mark.parametrize(("source", "target"), sorted(_edges()))
+def test_imports_run_downwards(source, target):
+    assert LAYER[target] <= LAYER[source], (
+        f"{source} (layer {LAYER[source]}) imports {target} (layer {LAYER[target]}), a higher one"
+    )
+
+
+def test_no_import_cycle_between_parts():
+    graph: dict[str, set[str]] = {}
+    for source, target in _edges():
+        graph.setdefault(source, set()).add(target)
+
+    def reaches(start: str, goal: str, seen: set[str]) -> bool:
+        for nxt in graph.get(start, ()):
+            if nxt == goal or (nxt not in seen and reaches(nxt, goal, seen | {nxt})):
+                return True
+        return False
+
+    cycles = sorted(part for part in graph if reaches(part, part, {part}))
+    assert not cycles, f"these parts import themselves through others: {cycles}"
+
+
+def test_no_private_name_crosses_a_module():
+    private = [
+        f"{path.relative_to(PACKAGE)}: from {module} import {name}"
+        for path in PACKAGE.rglob("*.py")
+        for module, names in _imports(path)
+        for name in names
+        if name.startswith("_") and not name.startswith("__")
+    ]
+    assert not private, private
