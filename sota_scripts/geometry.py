@@ -21,7 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from dyne_torchrl.config import check_config
 from dyne_torchrl.embedding import EmbeddingConfig
-from dyne_torchrl.geometry_sweep import (
+from dyne_torchrl.embedding.sweep import (
     acting_nu,
     geometry_rows,
     markdown_table,

@@ -19,7 +19,7 @@ LAYERS = [
     {"data"},  # random-behaviour datasets, plan returns
     {"objectives"},  # the paper's equations as losses
     {"embedding", "lean_update"},  # embedding training; the default TD3 update
-    {"config", "geometry_sweep", "training", "builders"},  # what the scripts assemble
+    {"config", "training", "builders"},  # what the scripts assemble
     {"results", "statistics", "report"},  # documents from finished runs
     {"__init__"},
 ]

@@ -9,7 +9,7 @@
   reload each embedding (``train_or_load_*``);
 - :mod:`~dyne_torchrl.embedding.artifact`: what an artifact holds, and the decoder artifact
   both embeddings share; :mod:`~dyne_torchrl.embedding.geometry`: the geometry every encoder and
-  decoder artifact records.
+  decoder artifact records; :mod:`~dyne_torchrl.embedding.sweep`: its ν sweep.
 """
 
 from dyne_torchrl.embedding.config import (

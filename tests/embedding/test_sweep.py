@@ -1,4 +1,4 @@
-"""The nu sweep of the geometry (``dyne_torchrl.geometry_sweep``, ``sota_scripts/geometry.py``)."""
+"""The nu sweep of the geometry (``dyne_torchrl.embedding.sweep``, ``sota_scripts/geometry.py``)."""
 
 import math
 import subprocess
@@ -7,9 +7,9 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
-from test_embedding_training import TINY
+from test_state import TINY
 
-from dyne_torchrl.geometry_sweep import (
+from dyne_torchrl.embedding.sweep import (
     COLUMNS,
     acting_nu,
     markdown_table,
@@ -18,7 +18,7 @@ from dyne_torchrl.geometry_sweep import (
     write_rows,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 ISO = {"kind": "iso", "target": "decoder", "decoder_coeff": 1e-4, "encoder_coeff": 1e-3}
 
 

@@ -13,7 +13,7 @@ from dyne_torchrl.artifacts import ArtifactError
 from dyne_torchrl.data.windows import delta_code, generate_windows, make_window_dataset
 from dyne_torchrl.embedding import EmbeddingConfig, stages, train_or_load_embedding
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 # A few seconds of training on 2,000 windows.
 TINY = EmbeddingConfig(

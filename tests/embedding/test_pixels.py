@@ -87,7 +87,7 @@ def test_artifacts_are_built_once_and_reloaded(tmp_path, monkeypatch):
 
 
 def test_the_pixels_config_group_holds_the_defaults():
-    conf = Path(__file__).resolve().parents[1] / "conf"
+    conf = Path(__file__).resolve().parents[2] / "conf"
     with initialize_config_dir(config_dir=str(conf), version_base=None):
         cfg = compose("config", overrides=["embedding=pixels", "obs=pixels", "env=reacher_turn"])
     config = PixelEmbeddingConfig.from_hydra(cfg)
