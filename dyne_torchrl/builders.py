@@ -313,7 +313,32 @@ def _pixel_encoder(cfg: DictConfig, env: TransformedEnv) -> PixelEncoder | None:
 
 
 def make_agent(cfg: DictConfig, env: TransformedEnv, decoder=None) -> Agent:
-    """TD3 on raw actions, or DynE-TD3 on ``decoder``'s latent actions (SPEC §5).
+    """The agent of ``cfg.agent.name``: :func:`make_td3_agent` (``td3``, ``pixel_td3``) or
+    :func:`make_dyne_td3_agent` (``dyne_td3``, on ``decoder``'s latent actions)."""
+    if check_agent(cfg) == "dyne_td3":
+        return make_dyne_td3_agent(cfg, env, decoder)
+    return make_td3_agent(cfg, env)
+
+
+def _td3_settings(agent_cfg: DictConfig) -> dict:
+    """The TD3 loss settings both agents share: target smoothing and the critic's distance."""
+    names = ("policy_noise", "noise_clip", "loss_function")
+    return {name: agent_cfg[name] for name in names}
+
+
+def _next_keys(obs_key: str) -> list[tuple[str, str]]:
+    return [("next", k) for k in (obs_key, "reward", "done", "terminated")]
+
+
+def _finish(cfg: DictConfig, loss, exploration, policy, random_policy, plan_returns, stored):
+    if cfg.agent.init_random_steps:
+        exploration = Warmup(exploration, random_policy)  # dyne_td3.py sets .random
+    target_updater = SoftUpdate(loss, tau=cfg.agent.tau)
+    return Agent(loss, exploration, policy, target_updater, plan_returns, stored)
+
+
+def make_td3_agent(cfg: DictConfig, env: TransformedEnv) -> Agent:
+    """TD3 on raw actions (Fujimoto et al.; SPEC §5), from states or, as ``pixel_td3``, pixels.
 
     ``pixel_td3`` is TD3 whose actor and twin critics each see the uint8 pixels through a conv
     encoder of their own (:class:`~dyne_torchrl.modules.agents.PixelEncoder`), trained end to
@@ -325,73 +350,67 @@ def make_agent(cfg: DictConfig, env: TransformedEnv, decoder=None) -> Agent:
     convolutions of a shared encoder. ``TD3Loss`` draws the two critics' encoders independently.
     """
     agent_cfg = cfg.agent
-    name = check_agent(cfg)
-    obs_key = "pixels" if name == "pixel_td3" else "observation"
-    obs_dim = agent_cfg.features if name == "pixel_td3" else env.observation_spec[obs_key].shape[-1]
+    pixels = agent_cfg.name == "pixel_td3"
+    obs_key = "pixels" if pixels else "observation"
+    obs_dim = agent_cfg.features if pixels else env.observation_spec[obs_key].shape[-1]
     hidden = tuple(agent_cfg.hidden)
-    next_keys = [("next", k) for k in (obs_key, "reward", "done", "terminated")]
-    if name in ("td3", "pixel_td3"):
-        action_spec = env.action_spec_unbatched
-        action_dim = action_spec.shape[-1]
-        actor = make_actor(
-            obs_dim, action_dim, 1.0, obs_key, hidden=hidden, encoder=_pixel_encoder(cfg, env)
-        )
-        critic = make_critic(
-            obs_dim, action_dim, obs_key, hidden=hidden, encoder=_pixel_encoder(cfg, env)
-        )
-        loss = TD3Loss(
-            actor,
-            critic,
-            action_spec=action_spec,
-            policy_noise=agent_cfg.policy_noise,
-            noise_clip=agent_cfg.noise_clip,
-            loss_function=agent_cfg.loss_function,
-        )
-        loss.make_value_estimator(ValueEstimators.TD0, gamma=agent_cfg.gamma)
-        noise = AdditiveGaussianModule(
-            action_spec,
-            sigma_init=agent_cfg.exploration_noise,
-            sigma_end=agent_cfg.exploration_noise,
-            annealing_num_steps=1,
-        )
-        policy = actor
-        exploration = TensorDictSequential(actor, noise)
-        random_policy = UniformActor(action_dim, 1.0, obs_key, "action")
-        plan_returns, stored = None, (obs_key, "action", *next_keys)
-    else:
-        if decoder is None:
-            raise ValueError("agent=dyne_td3 needs a trained action decoder.")
-        max_latent = float(decoder.max_embedding)
-        latent_dim = decoder.embed_dim
-        actor = make_actor(obs_dim, latent_dim, max_latent, action_key=LATENT_KEY, hidden=hidden)
-        critic = make_critic(
-            obs_dim, latent_dim, action_key=LATENT_KEY, plan_step_key=PLAN_STEP_KEY, hidden=hidden
-        )
-        loss = DynETD3Loss(
-            actor,
-            critic,
-            max_latent=max_latent,
-            k=decoder.k,
-            gamma=agent_cfg.gamma,
-            policy_noise=agent_cfg.policy_noise,
-            noise_clip=agent_cfg.noise_clip,
-            loss_function=agent_cfg.loss_function,
-            latent_key=LATENT_KEY,
-            plan_step_key=PLAN_STEP_KEY,
-        )
-        # Exploration noise is scaled to the latent box (the reference's 0.1 * max_e).
-        exploration = PlanExecutor(
-            actor, decoder, agent_cfg.exploration_noise * max_latent, max_latent
-        )
-        policy = exploration
-        uniform = UniformActor(latent_dim, max_latent, "observation", LATENT_KEY)
-        random_policy = PlanExecutor(uniform, decoder, 0.0, max_latent)
-        plan_returns = PlanReturns(decoder.k, agent_cfg.gamma, plan_step_key=PLAN_STEP_KEY)
-        stored = ("observation", LATENT_KEY, PLAN_STEP_KEY, STEPS_TO_NEXT_OBS, *next_keys)
-    if agent_cfg.init_random_steps:
-        exploration = Warmup(exploration, random_policy)  # dyne_td3.py sets .random
-    target_updater = SoftUpdate(loss, tau=agent_cfg.tau)
-    return Agent(loss, exploration, policy, target_updater, plan_returns, stored)
+    action_spec = env.action_spec_unbatched
+    action_dim = action_spec.shape[-1]
+    actor = make_actor(
+        obs_dim, action_dim, 1.0, obs_key, hidden=hidden, encoder=_pixel_encoder(cfg, env)
+    )
+    critic = make_critic(
+        obs_dim, action_dim, obs_key, hidden=hidden, encoder=_pixel_encoder(cfg, env)
+    )
+    loss = TD3Loss(actor, critic, action_spec=action_spec, **_td3_settings(agent_cfg))
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=agent_cfg.gamma)
+    sigma = agent_cfg.exploration_noise
+    noise = AdditiveGaussianModule(
+        action_spec, sigma_init=sigma, sigma_end=sigma, annealing_num_steps=1
+    )
+    exploration = TensorDictSequential(actor, noise)
+    random_policy = UniformActor(action_dim, 1.0, obs_key, "action")
+    stored = (obs_key, "action", *_next_keys(obs_key))
+    return _finish(cfg, loss, exploration, actor, random_policy, None, stored)
+
+
+def make_dyne_td3_agent(cfg: DictConfig, env: TransformedEnv, decoder) -> Agent:
+    """DynE-TD3 (eq. 4-5, SPEC §5): TD3 on the whitened latent actions of ``decoder``, acting
+    through k-step open-loop plans (:class:`~dyne_torchrl.modules.plan.PlanExecutor`) and
+    learning from plan remainders (:class:`~dyne_torchrl.data.plan_returns.PlanReturns`)."""
+    if decoder is None:
+        raise ValueError("agent=dyne_td3 needs a trained action decoder.")
+    agent_cfg = cfg.agent
+    obs_dim, hidden = env.observation_spec["observation"].shape[-1], tuple(agent_cfg.hidden)
+    max_latent = float(decoder.max_embedding)
+    latent_dim = decoder.embed_dim
+    actor = make_actor(obs_dim, latent_dim, max_latent, action_key=LATENT_KEY, hidden=hidden)
+    critic = make_critic(
+        obs_dim, latent_dim, action_key=LATENT_KEY, plan_step_key=PLAN_STEP_KEY, hidden=hidden
+    )
+    loss = DynETD3Loss(
+        actor,
+        critic,
+        max_latent=max_latent,
+        k=decoder.k,
+        gamma=agent_cfg.gamma,
+        latent_key=LATENT_KEY,
+        plan_step_key=PLAN_STEP_KEY,
+        **_td3_settings(agent_cfg),
+    )
+    # Exploration noise is scaled to the latent box (the reference's 0.1 * max_e).
+    exploration = PlanExecutor(actor, decoder, agent_cfg.exploration_noise * max_latent, max_latent)
+    uniform = UniformActor(latent_dim, max_latent, "observation", LATENT_KEY)
+    random_policy = PlanExecutor(uniform, decoder, 0.0, max_latent)
+    plan_returns = PlanReturns(decoder.k, agent_cfg.gamma, plan_step_key=PLAN_STEP_KEY)
+    stored = (
+        "observation",
+        LATENT_KEY,
+        PLAN_STEP_KEY,
+        STEPS_TO_NEXT_OBS,
+        *_next_keys("observation"),
+    )
+    return _finish(cfg, loss, exploration, exploration, random_policy, plan_returns, stored)
 
 
 def make_replay_buffer(cfg: DictConfig, device: torch.device) -> TensorDictReplayBuffer:

@@ -14,14 +14,19 @@ share one encoder and differ only in their decoder.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from dyne_torchrl.data.pixel_windows import pixel_window_dataset_key
-from dyne_torchrl.data.windows import window_dataset_key
+from dyne_torchrl.data.pixel_windows import (
+    PixelWindowDataset,
+    make_pixel_window_dataset,
+    pixel_window_dataset_key,
+)
+from dyne_torchrl.data.windows import WindowDataset, make_window_dataset, window_dataset_key
 
 #: Bump when training changes in a way that makes old model artifacts stale.
 FORMAT_VERSION = 1
@@ -186,14 +191,24 @@ class EmbeddingConfig(ActionEmbeddingSettings):
     alpha: float = 1e-4
     predictor_state: str = "reference"
 
+    def _dataset_settings(self) -> dict[str, Any]:
+        return {
+            "k": self.k,
+            "size": self.dataset_size,
+            "seed": self.seed,
+            "num_envs": self.data_envs,
+            "episode_steps": self.episode_steps,
+        }
+
     def data_key(self) -> dict[str, Any]:
-        return window_dataset_key(
-            self.task,
-            k=self.k,
-            size=self.dataset_size,
-            seed=self.seed,
-            num_envs=self.data_envs,
-            episode_steps=self.episode_steps,
+        return window_dataset_key(self.task, **self._dataset_settings())
+
+    def dataset(self, cache_dir: str | os.PathLike | None) -> WindowDataset:
+        """The random-behaviour windows (:func:`~dyne_torchrl.data.windows.make_window_dataset`),
+        generated or read from ``cache_dir``."""
+        settings = self._dataset_settings()
+        return make_window_dataset(
+            self.task, **settings, predictor_state=self.predictor_state, cache_dir=cache_dir
         )
 
     def encoder_key(self) -> dict[str, Any]:
@@ -266,17 +281,28 @@ class PixelEmbeddingConfig(ActionEmbeddingSettings):
     def window_stride(self) -> int:
         return self.k if self.stride is None else self.stride
 
+    def _dataset_settings(self) -> dict[str, Any]:
+        return {
+            "k": self.k,
+            "size": self.dataset_size,
+            "stride": self.window_stride,
+            "seed": self.seed,
+            "num_envs": self.data_envs,
+            "episode_steps": self.episode_steps,
+            "warmup_steps": self.warmup_steps,
+            "image_size": self.image_size,
+        }
+
     def data_key(self) -> dict[str, Any]:
-        return pixel_window_dataset_key(
-            self.task,
-            k=self.k,
-            size=self.dataset_size,
-            stride=self.window_stride,
-            seed=self.seed,
-            num_envs=self.data_envs,
-            episode_steps=self.episode_steps,
-            warmup_steps=self.warmup_steps,
-            image_size=self.image_size,
+        return pixel_window_dataset_key(self.task, **self._dataset_settings())
+
+    def dataset(self, cache_dir: str | os.PathLike | None) -> PixelWindowDataset:
+        """The random-behaviour pixel windows
+        (:func:`~dyne_torchrl.data.pixel_windows.make_pixel_window_dataset`), generated or read
+        from ``cache_dir``."""
+        settings = self._dataset_settings()
+        return make_pixel_window_dataset(
+            self.task, **settings, frame_stack=self.frame_stack, cache_dir=cache_dir
         )
 
     def model_key(self) -> dict[str, Any]:

@@ -28,7 +28,7 @@ from tensordict import TensorDict
 
 from dyne_torchrl.artifacts import ArtifactError, artifact_path, build_or_load
 from dyne_torchrl.checkpoint import atomic_save, restore_rng, rng_state
-from dyne_torchrl.data.pixel_windows import PixelWindowDataset, make_pixel_window_dataset
+from dyne_torchrl.data.pixel_windows import PixelWindowDataset
 from dyne_torchrl.data.windows import WindowDataset
 from dyne_torchrl.embedding import stages
 from dyne_torchrl.embedding.artifact import cached_decoder, load_state, read_metrics, save_stage
@@ -214,21 +214,7 @@ def train_or_load_pixel_embedding(
             and moved with the model once training completes).
     """
     device = torch.device(device)
-    data = functools.cache(
-        lambda: make_pixel_window_dataset(
-            config.task,
-            k=config.k,
-            size=config.dataset_size,
-            stride=config.window_stride,
-            seed=config.seed,
-            num_envs=config.data_envs,
-            episode_steps=config.episode_steps,
-            warmup_steps=config.warmup_steps,
-            image_size=config.image_size,
-            frame_stack=config.frame_stack,
-            cache_dir=cache_dir,
-        )
-    )
+    data = functools.cache(lambda: config.dataset(cache_dir))  # only when a stage trains
 
     def build_model(path: Path) -> dict[str, Any]:
         windows = data()

@@ -20,7 +20,6 @@ from typing import Any
 import torch
 
 from dyne_torchrl.artifacts import build_or_load
-from dyne_torchrl.data.windows import make_window_dataset
 from dyne_torchrl.embedding import stages
 from dyne_torchrl.embedding.artifact import (
     cached_decoder,
@@ -72,18 +71,7 @@ def train_or_load_embedding(
     :class:`~dyne_torchrl.artifacts.ArtifactError` rather than being silently used or replaced.
     """
     device = torch.device(device)
-    data = functools.cache(
-        lambda: make_window_dataset(
-            config.task,
-            k=config.k,
-            size=config.dataset_size,
-            seed=config.seed,
-            num_envs=config.data_envs,
-            episode_steps=config.episode_steps,
-            predictor_state=config.predictor_state,
-            cache_dir=cache_dir,
-        )
-    )
+    data = functools.cache(lambda: config.dataset(cache_dir))  # only when a stage trains
 
     def build_encoder(path: Path) -> dict[str, Any]:
         windows = data()
