@@ -13,7 +13,7 @@ defaults:
 
 seed: 0
 total_steps: ${env.total_steps}  # raw env steps: 5e4 Vertical, 1e6 Turn
-eval_every: 1000      # raw env steps between evaluations (and checkpoints)
+eval_every: ${env.eval_every}  # raw env steps between evaluations (and checkpoints)
 eval_episodes: 10     # deterministic episodes per evaluation
 device: auto          # auto: cuda when present, else cpu
 resume: false         # continue the run in hydra.run.dir from its last checkpoint

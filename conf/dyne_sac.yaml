@@ -28,7 +28,7 @@ agent:
 
 seed: 0
 total_steps: 25000    # raw env steps
-eval_every: 1000      # raw env steps between evaluations (and checkpoints)
+eval_every: ${env.eval_every}  # raw env steps between evaluations (and checkpoints)
 eval_episodes: 10     # deterministic episodes per evaluation, the same as dyne_td3.py's
 device: auto
 resume: false

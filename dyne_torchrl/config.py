@@ -68,6 +68,9 @@ class EnvSchema:
     )
     max_episode_steps: int = positive(100)
     total_steps: int = positive(50_000)  # raw env steps
+    # Raw env steps between evaluations: the reacher tasks' 1000 (DynE's notebook); the
+    # gymnasium tasks set the TD3 paper's 5000 (10 episodes of 1000 steps each time).
+    eval_every: int = positive(1000)
     # TD3 settings the task asks for, read by agent/td3.yaml (the gymnasium tasks have them).
     td3: dict[str, Any] = field(default_factory=dict)
 

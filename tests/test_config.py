@@ -158,3 +158,18 @@ def test_every_registered_task_has_an_env_option():
     hopper = _compose("env=hopper")  # the option sets TD3's MuJoCo settings too
     assert hopper.env.name == "hopper" and hopper.agent.init_random_steps == 25000
     assert _compose("env=hopper", "agent.batch_size=64").agent.batch_size == 64
+
+
+@pytest.mark.parametrize("config_name", ["config", "dyne_sac"])
+def test_the_evaluation_cadence_is_the_envs(config_name):
+    # 10 episodes of 1000 steps every 1000 steps would cost ten times the training steps.
+    assert _compose(config_name=config_name).eval_every == 1000
+    assert _compose("env=hopper", config_name=config_name).eval_every == 5000
+    overridden = _compose("env=halfcheetah", "eval_every=2000", config_name=config_name)
+    assert overridden.eval_every == 2000
+
+
+def test_the_embedding_group_follows_obs():
+    assert _compose().embedding.name == "state"
+    assert _compose("obs=pixels").embedding.name == "pixels"
+    assert _compose("obs=pixels", "embedding=state").embedding.name == "state"
