@@ -99,8 +99,9 @@ def check_observation(cfg: DictConfig, agent: str | None = None) -> str:
     if obs == "pixels" and embedding != "pixels" and agent != "pixel_td3":
         user = f"agent={agent}" if agent is not None else "the embedding"
         raise ValueError(
-            f"obs=pixels with {user} needs the SA-DynE embedding from pixels: add "
-            "embedding=pixels (or agent=pixel_td3 for TD3 on raw pixels)."
+            f"obs=pixels with {user} needs the SA-DynE embedding from pixels: drop "
+            f"embedding={embedding} (obs=pixels selects it) or add embedding=pixels (or "
+            "agent=pixel_td3 for TD3 on raw pixels)."
         )
     return obs
 
@@ -330,7 +331,10 @@ def _next_keys(obs_key: str) -> list[tuple[str, str]]:
     return [("next", k) for k in (obs_key, "reward", "done", "terminated")]
 
 
-def _finish(cfg: DictConfig, loss, exploration, policy, random_policy, plan_returns, stored):
+def _finish(
+    cfg: DictConfig, loss, *, exploration, policy, random_policy, plan_returns, stored
+) -> Agent:
+    """The :class:`Agent`, with the uniform warm-up of ``agent.init_random_steps`` when set."""
     if cfg.agent.init_random_steps:
         exploration = Warmup(exploration, random_policy)  # dyne_td3.py sets .random
     target_updater = SoftUpdate(loss, tau=cfg.agent.tau)
@@ -350,6 +354,8 @@ def make_td3_agent(cfg: DictConfig, env: TransformedEnv) -> Agent:
     convolutions of a shared encoder. ``TD3Loss`` draws the two critics' encoders independently.
     """
     agent_cfg = cfg.agent
+    if agent_cfg.name not in ("td3", "pixel_td3"):
+        raise ValueError(f"make_td3_agent builds td3 and pixel_td3, not {agent_cfg.name!r}.")
     pixels = agent_cfg.name == "pixel_td3"
     obs_key = "pixels" if pixels else "observation"
     obs_dim = agent_cfg.features if pixels else env.observation_spec[obs_key].shape[-1]
@@ -371,7 +377,15 @@ def make_td3_agent(cfg: DictConfig, env: TransformedEnv) -> Agent:
     exploration = TensorDictSequential(actor, noise)
     random_policy = UniformActor(action_dim, 1.0, obs_key, "action")
     stored = (obs_key, "action", *_next_keys(obs_key))
-    return _finish(cfg, loss, exploration, actor, random_policy, None, stored)
+    return _finish(
+        cfg,
+        loss,
+        exploration=exploration,
+        policy=actor,
+        random_policy=random_policy,
+        plan_returns=None,
+        stored=stored,
+    )
 
 
 def make_dyne_td3_agent(cfg: DictConfig, env: TransformedEnv, decoder) -> Agent:
@@ -410,7 +424,15 @@ def make_dyne_td3_agent(cfg: DictConfig, env: TransformedEnv, decoder) -> Agent:
         STEPS_TO_NEXT_OBS,
         *_next_keys("observation"),
     )
-    return _finish(cfg, loss, exploration, exploration, random_policy, plan_returns, stored)
+    return _finish(
+        cfg,
+        loss,
+        exploration=exploration,
+        policy=exploration,  # the same executor, greedy under DETERMINISTIC exploration
+        random_policy=random_policy,
+        plan_returns=plan_returns,
+        stored=stored,
+    )
 
 
 def make_replay_buffer(cfg: DictConfig, device: torch.device) -> TensorDictReplayBuffer:

@@ -87,10 +87,10 @@ def atomic_file(file: Path, suffix: str = ".tmp") -> Iterator[Path]:
     tmp = file.with_name(f".{file.name}{suffix}")
     try:
         yield tmp
+        os.replace(tmp, file)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-    os.replace(tmp, file)
 
 
 def atomic_save(obj: Any, file: Path) -> None:

@@ -84,10 +84,11 @@ def _find(network: nn.Module, kind: type) -> tuple[tuple[str, ...], nn.Module]:
 def _layers(params: TensorDictBase, prefix: tuple[str, ...], network) -> Layers:
     """The (weight, bias) leaves of ``params`` for ``network``'s layers, which sits at ``prefix``
     in the module ``params`` mirrors; the network names its own layers (``layer_names``)."""
-    return [
-        tuple(params.get((*prefix, *name.split("."))) for name in pair)
-        for pair in network.layer_names()
-    ]
+    try:
+        names = network.layer_names()
+    except TypeError as err:  # a layer the lean update does not compute
+        raise UnsupportedNetworkError(f"{err} Use agent.update=torchrl for such networks.") from err
+    return [tuple(params.get((*prefix, *name.split("."))) for name in pair) for pair in names]
 
 
 def _mlp(x: torch.Tensor, layers: Layers) -> torch.Tensor:

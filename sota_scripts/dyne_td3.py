@@ -5,10 +5,12 @@
     python sota_scripts/dyne_td3.py agent=td3                        # TD3 on raw actions
     python sota_scripts/dyne_td3.py -m seed=0,1,2 iso=none,iso,log   # a sweep
     python sota_scripts/dyne_td3.py obs=pixels                       # SA-DynE-TD3
+    python sota_scripts/dyne_td3.py obs=pixels agent=td3             # S-DynE-TD3
     python sota_scripts/dyne_td3.py obs=pixels agent=pixel_td3       # TD3 on raw pixels
 
-The embedding and decoder of the config are trained first (or reused from ``cache_dir``), then
-the agent, evaluated every ``eval_every`` raw env steps; ``eval.csv`` holds the curve.
+The embedding of the config is trained first (or reused from ``cache_dir``; SA-DynE's
+reconstruction PNGs go to ``renders/``), then the agent, evaluated every ``eval_every`` raw env
+steps; ``eval.csv`` holds the curve.
 """
 
 from __future__ import annotations
@@ -53,11 +55,10 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
     decoder, state_encoder, geometry = builders.make_embedding(cfg, agent_name, device, run_dir)
     timings["time/embedding_s"] = time.perf_counter() - start
 
-    def make_env(num_envs=None, seed=cfg.seed, env_device=None):
+    def rl_env(num_envs=None, seed=cfg.seed, env_device=None):  # the run's decoder and encoder
         return builders.make_rl_env(cfg, decoder, num_envs, seed, env_device, state_encoder)
 
-    train_env = make_env()
-    eval_env = make_env(cfg.eval_episodes, EVAL_SEED, device)
+    train_env, eval_env = rl_env(), rl_env(cfg.eval_episodes, EVAL_SEED, device)
     agent = builders.make_agent(cfg, train_env, decoder)
     agent.loss.to(device)
     replay_buffer = builders.make_replay_buffer(cfg, device)
@@ -65,7 +66,6 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
     update, sample = builders.make_update_step(cfg, agent, replay_buffer, critic_opt, actor_opt)
     logger = builders.make_logger(cfg, run_dir, f"{cfg.env.name}-{agent_name}-seed{cfg.seed}")
     training.log_metrics(logger, geometry, 0)  # beside the returns on a dashboard
-
     modules = {"loss": agent.loss, "critic_optimizer": critic_opt, "actor_optimizer": actor_opt}
     steps, updates, history = 0, 0, []
     state = checkpoint.load_checkpoint(run_dir, replay_buffer, device) if cfg.resume else None
@@ -137,7 +137,7 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
     training.log_metrics(logger, timings, steps)
     if cfg.video:
         video, length = run_dir / "final.mp4", cfg.env.max_episode_steps
-        env = make_env(None, EVAL_SEED, device)
+        env = rl_env(None, EVAL_SEED, device)
         training.record_video(agent.policy, env, video, length, logger=logger, step=steps)
     training.close_logger(logger)
     score = sum(value for _, value in history) / len(history)

@@ -267,3 +267,22 @@ def test_lean_update_refuses_wrappers_it_does_not_compute():
     optimizers = [torch.optim.Adam(loss.parameters()), torch.optim.Adam(loss.parameters())]
     with pytest.raises(UnsupportedNetworkError, match=r"also holds a (Encoded|Tanh)"):
         LeanTD3Update(loss, *optimizers, tau=0.1)
+
+
+def test_lean_update_refuses_an_mlp_with_other_layers():
+    """A LayerNorm inside the actor's MLP: the lean update computes Linear/ReLU stacks only."""
+    from torch import nn
+
+    from dyne_torchrl.lean_update import LeanTD3Update, UnsupportedNetworkError
+    from dyne_torchrl.modules.agents import make_actor, make_critic
+    from dyne_torchrl.objectives.dyne_td3 import DynETD3Loss
+
+    actor = make_actor(OBS, LATENT, MAX_E, action_key="latent_action", hidden=(8,))
+    actor.module.net.insert(1, nn.LayerNorm(8))
+    critic = make_critic(
+        OBS, LATENT, action_key="latent_action", plan_step_key="plan_step", hidden=(8,)
+    )
+    loss = DynETD3Loss(actor, critic, max_latent=MAX_E, k=K)
+    optimizers = [torch.optim.Adam(loss.parameters()), torch.optim.Adam(loss.parameters())]
+    with pytest.raises(UnsupportedNetworkError, match=r"LayerNorm.*agent\.update=torchrl"):
+        LeanTD3Update(loss, *optimizers, tau=0.1)

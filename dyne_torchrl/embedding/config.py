@@ -61,7 +61,7 @@ DECODER_SETTINGS = (
 )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ActionEmbeddingSettings:
     """What every action embedding is made with; defaults are SPEC §2-3's.
 
@@ -177,7 +177,7 @@ class ActionEmbeddingSettings:
         return {name: getattr(self, name) for name in DECODER_SETTINGS}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class EmbeddingConfig(ActionEmbeddingSettings):
     """DynE from states (SPEC §2): e_a and the dynamics predictor f, then d_a.
 
@@ -241,7 +241,7 @@ class EmbeddingConfig(ActionEmbeddingSettings):
         }
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class PixelEmbeddingConfig(ActionEmbeddingSettings):
     """SA-DynE from pixels (SPEC §6): e_s, e_a and the frame predictor, then d_a.
 

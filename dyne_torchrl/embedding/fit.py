@@ -107,6 +107,7 @@ def fit(
     name: str,
     first_epoch: int = 1,
     shown: Sequence[str] | None = None,
+    steps_setting: str = "more steps per epoch",
 ) -> dict[str, float]:
     """Minimizes the summed ``loss_*`` terms of ``stage`` for epochs ``first_epoch..epochs``.
 
@@ -115,14 +116,14 @@ def fit(
         epochs, steps_per_epoch: the schedule; ``first_epoch > 1`` continues a stopped one.
         name: the stage's name in the progress bar and the log.
         shown: the entries on the progress bar (default: all).
+        steps_setting: the fix named when an epoch has no step (the settings that make it).
 
     Returns:
         the last epoch's mean of every entry the losses return (and the hook adds).
     """
     if steps_per_epoch < 1:
         raise ValueError(
-            f"The {name} stage has {steps_per_epoch} steps an epoch: raise its windows (or "
-            "steps) per epoch to at least one batch."
+            f"The {name} stage has {steps_per_epoch} steps an epoch: set {steps_setting}."
         )
     means: dict[str, float] = {}
     # Log lines go through tqdm so that they do not break the progress bar.

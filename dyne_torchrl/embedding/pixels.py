@@ -145,14 +145,16 @@ def train_state_action_dyne(
     def sample() -> TensorDict:
         return data[sampler.sample()["window"]].to(device, non_blocking=True)
 
+    kl_scale = {}  # the epoch's value, as before_epoch set it
+
     def before_epoch(epoch: int) -> None:
-        loss.kl_scale = sawtooth_kl_schedule(epoch, config.kl_period, config.kl_constant_after)
+        kl_scale[epoch] = sawtooth_kl_schedule(epoch, config.kl_period, config.kl_constant_after)
+        loss.kl_scale = kl_scale[epoch]
         model.train()  # the renders of the previous epoch ran in eval mode
 
     def after_epoch(epoch: int, means: dict[str, float], seconds: float) -> None:
-        kl_scale = sawtooth_kl_schedule(epoch, config.kl_period, config.kl_constant_after)
         rate = steps * config.batch_size / seconds
-        means.update(epoch=epoch, kl_scale=kl_scale, windows_per_second=rate)
+        means.update(epoch=epoch, kl_scale=kl_scale.pop(epoch), windows_per_second=rate)
         history.append(means)
         if render_dir is not None:
             model.eval()
@@ -165,7 +167,15 @@ def train_state_action_dyne(
 
     stage = Stage(losses, optimizer, sample, before_epoch, after_epoch)
     shown = ("loss_reconstruction", "windows_per_second")
-    fit(stage, config.epochs, steps, "SA-DynE", first_epoch=first_epoch, shown=shown)
+    fit(
+        stage,
+        config.epochs,
+        steps,
+        "SA-DynE",
+        first_epoch=first_epoch,
+        shown=shown,
+        steps_setting=stages.ENCODER_STEPS,
+    )
     model.eval()
     return model, history
 
@@ -240,7 +250,9 @@ def train_or_load_pixel_embedding(
     model, model_metrics, model_dir = build_or_load(
         cache_dir, "sa_dyne", config.model_key(), build_model, load_model
     )
-    progress_file.unlink(missing_ok=True)  # the artifact is complete
+    # The artifact is complete: its progress file (and a write a kill interrupted) can go.
+    progress_file.unlink(missing_ok=True)
+    progress_file.with_name(f".{progress_file.name}.tmp").unlink(missing_ok=True)
     encoder = model.action_encoder
 
     def measure(decoder: ActionDecoder) -> dict[str, dict[str, float]]:

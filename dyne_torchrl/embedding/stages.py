@@ -24,6 +24,9 @@ from dyne_torchrl.objectives.decoder import DecoderLoss
 from dyne_torchrl.objectives.dyne import DynELoss
 from dyne_torchrl.objectives.isometric import IsometricLoss
 
+#: The fix for an encoder stage without a step an epoch (``windows_per_epoch // batch_size``).
+ENCODER_STEPS = "embedding.windows_per_epoch >= embedding.batch_size"
+
 
 def isometric_losses(
     config: ActionEmbeddingSettings,
@@ -98,7 +101,8 @@ def train_encoder(
     torch.manual_seed(config.seed)
     encoder, predictor, stage = encoder_stage(config, data, device)
     steps = config.windows_per_epoch // config.batch_size
-    return encoder, predictor, fit(stage, config.encoder_epochs, steps, "encoder")
+    metrics = fit(stage, config.encoder_epochs, steps, "encoder", steps_setting=ENCODER_STEPS)
+    return encoder, predictor, metrics
 
 
 @torch.no_grad()
@@ -165,5 +169,6 @@ def train_decoder(
     """Trains d_a with eq. 3 (and eq. 10 when iso targets the decoder); e_a is frozen."""
     torch.manual_seed(config.seed)
     decoder, stage = decoder_stage(config, encoder, data, device)
-    metrics = fit(stage, config.decoder_epochs, config.decoder_steps_per_epoch, "decoder")
+    steps, fix = config.decoder_steps_per_epoch, "embedding.decoder_steps_per_epoch >= 1"
+    metrics = fit(stage, config.decoder_epochs, steps, "decoder", steps_setting=fix)
     return decoder, metrics

@@ -27,13 +27,25 @@ def _mlp(in_dim: int, out_dim: int, hidden: tuple[int, ...]) -> nn.Sequential:
 
 
 def linear_layer_names(mlp: nn.Sequential, prefix: str = "") -> list[tuple[str, str]]:
-    """The ``(weight, bias)`` parameter names of ``mlp``'s Linear layers, in forward order."""
-    lead = f"{prefix}." if prefix else ""
-    return [
-        (f"{lead}{name}.weight", f"{lead}{name}.bias")
-        for name, layer in mlp.named_children()
-        if isinstance(layer, nn.Linear)
+    """The ``(weight, bias)`` parameter names of ``mlp``'s Linear layers, in forward order.
+
+    Raises ``TypeError`` unless ``mlp`` is Linear layers with a ReLU between each two (what
+    ``_mlp`` builds): the names alone would then not describe what the network computes.
+    """
+    children = list(mlp.named_children())
+    kinds = [nn.Linear if i % 2 == 0 else nn.ReLU for i in range(len(children))]
+    odd = [
+        type(m).__name__
+        for (_, m), kind in zip(children, kinds, strict=True)
+        if type(m) is not kind
     ]
+    if odd or len(children) % 2 == 0:
+        raise TypeError(
+            f"linear_layer_names describes Linear/ReLU stacks ending in a Linear layer; this one "
+            f"holds {[type(m).__name__ for _, m in children]}."
+        )
+    lead = f"{prefix}." if prefix else ""
+    return [(f"{lead}{name}.weight", f"{lead}{name}.bias") for name, _ in children[::2]]
 
 
 class Actor(nn.Module):

@@ -38,9 +38,10 @@ from torchrl.objectives.utils import distance_loss
 from dyne_torchrl.data.plan_returns import STEPS_TO_NEXT_OBS
 
 
-def target_noise(latent: torch.Tensor, std: float, clip: float) -> torch.Tensor:
-    """``clip(N(0, std), -clip, clip)`` of ``latent``'s shape: eq. 4's target smoothing noise."""
-    return (torch.randn_like(latent) * std).clamp(-clip, clip)
+def target_noise(action: torch.Tensor, std: float, clip: float) -> torch.Tensor:
+    """``clip(N(0, std), -clip, clip)`` of ``action``'s shape (a latent ``w`` for DynE-TD3):
+    eq. 4's target smoothing noise."""
+    return (torch.randn_like(action) * std).clamp(-clip, clip)
 
 
 def smoothed_target_action(
