@@ -248,41 +248,43 @@ def test_auto_update_leaves_encoder_networks_to_torchrl(tmp_path):
         make_update_step(cfg, agent, buffer, *make_optimizers(cfg, agent.loss))
 
 
+def _lean_update_of(actor):
+    """LeanTD3Update on a DynE-TD3 loss of ``actor`` and a small plan-step critic."""
+    from dyne_torchrl.lean_update import LeanTD3Update
+    from dyne_torchrl.modules.agents import make_critic
+    from dyne_torchrl.objectives.dyne_td3 import DynETD3Loss
+
+    critic = make_critic(
+        OBS, LATENT, action_key="latent_action", plan_step_key="plan_step", hidden=(8,)
+    )
+    loss = DynETD3Loss(actor, critic, max_latent=MAX_E, k=K)
+    optimizers = [torch.optim.Adam(loss.parameters()), torch.optim.Adam(loss.parameters())]
+    return LeanTD3Update(loss, *optimizers, tau=0.1)
+
+
 def test_lean_update_refuses_wrappers_it_does_not_compute():
     """A parameter-free module in front of the MLP (here a Tanh squashing the observation)
     changes the maths: the lean update must refuse it rather than skip it."""
     from tensordict.nn import TensorDictModule
     from torch import nn
 
-    from dyne_torchrl.lean_update import LeanTD3Update, UnsupportedNetworkError
-    from dyne_torchrl.modules.agents import Actor, Encoded, make_critic
-    from dyne_torchrl.objectives.dyne_td3 import DynETD3Loss
+    from dyne_torchrl.lean_update import UnsupportedNetworkError
+    from dyne_torchrl.modules.agents import Actor, Encoded
 
     squashed = Encoded(nn.Tanh(), Actor(OBS, LATENT, MAX_E, hidden=(8,)))
     actor = TensorDictModule(squashed, in_keys=["observation"], out_keys=["latent_action"])
-    critic = make_critic(
-        OBS, LATENT, action_key="latent_action", plan_step_key="plan_step", hidden=(8,)
-    )
-    loss = DynETD3Loss(actor, critic, max_latent=MAX_E, k=K)
-    optimizers = [torch.optim.Adam(loss.parameters()), torch.optim.Adam(loss.parameters())]
     with pytest.raises(UnsupportedNetworkError, match=r"also holds a (Encoded|Tanh)"):
-        LeanTD3Update(loss, *optimizers, tau=0.1)
+        _lean_update_of(actor)
 
 
 def test_lean_update_refuses_an_mlp_with_other_layers():
     """A LayerNorm inside the actor's MLP: the lean update computes Linear/ReLU stacks only."""
     from torch import nn
 
-    from dyne_torchrl.lean_update import LeanTD3Update, UnsupportedNetworkError
-    from dyne_torchrl.modules.agents import make_actor, make_critic
-    from dyne_torchrl.objectives.dyne_td3 import DynETD3Loss
+    from dyne_torchrl.lean_update import UnsupportedNetworkError
+    from dyne_torchrl.modules.agents import make_actor
 
     actor = make_actor(OBS, LATENT, MAX_E, action_key="latent_action", hidden=(8,))
     actor.module.net.insert(1, nn.LayerNorm(8))
-    critic = make_critic(
-        OBS, LATENT, action_key="latent_action", plan_step_key="plan_step", hidden=(8,)
-    )
-    loss = DynETD3Loss(actor, critic, max_latent=MAX_E, k=K)
-    optimizers = [torch.optim.Adam(loss.parameters()), torch.optim.Adam(loss.parameters())]
     with pytest.raises(UnsupportedNetworkError, match=r"LayerNorm.*agent\.update=torchrl"):
-        LeanTD3Update(loss, *optimizers, tau=0.1)
+        _lean_update_of(actor)
