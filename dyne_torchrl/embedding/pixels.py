@@ -259,7 +259,13 @@ def train_or_load_pixel_embedding(
         actions = data().action_windows()["action_sequence"].to(device)
         return {
             "encoder": encoder_geometry(encoder.mean_map(), actions, ACTION_BOUND),
-            "decoder": decoder_geometry(decoder, encoder.mean_map(), actions),
+            # In the metric its regularizer used (raw z when iso also targets e_a), as DynE's.
+            "decoder": decoder_geometry(
+                decoder,
+                encoder.mean_map(),
+                actions,
+                metric_in=stages.decoder_metric(config, decoder),
+            ),
         }
 
     def decoder_windows() -> WindowDataset:
