@@ -33,16 +33,11 @@ def linear_layer_names(mlp: nn.Sequential, prefix: str = "") -> list[tuple[str, 
     ``_mlp`` builds): the names alone would then not describe what the network computes.
     """
     children = list(mlp.named_children())
-    kinds = [nn.Linear if i % 2 == 0 else nn.ReLU for i in range(len(children))]
-    odd = [
-        type(m).__name__
-        for (_, m), kind in zip(children, kinds, strict=True)
-        if type(m) is not kind
-    ]
-    if odd or len(children) % 2 == 0:
+    kinds = [type(m) for _, m in children]
+    if kinds != [nn.Linear, nn.ReLU] * (len(kinds) // 2) + [nn.Linear]:
         raise TypeError(
-            f"linear_layer_names describes Linear/ReLU stacks ending in a Linear layer; this one "
-            f"holds {[type(m).__name__ for _, m in children]}."
+            "linear_layer_names describes Linear/ReLU stacks ending in a Linear layer; this one "
+            f"holds {[kind.__name__ for kind in kinds]}."
         )
     lead = f"{prefix}." if prefix else ""
     return [(f"{lead}{name}.weight", f"{lead}{name}.bias") for name, _ in children[::2]]
