@@ -30,5 +30,5 @@ hydra:
   job:
     chdir: false
   callbacks:
-    check_config:  # refuses bad values before the run directory is made
+    check_config:  # refuses bad values before the run or sweep directory is made
       _target_: dyne_torchrl.config.CheckConfig

@@ -43,5 +43,5 @@ hydra:
   job:
     chdir: false
   callbacks:
-    check_config:
+    check_config:  # refuses bad values before the run or sweep directory is made
       _target_: dyne_torchrl.config.CheckConfig

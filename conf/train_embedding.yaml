@@ -14,3 +14,8 @@ seed: 0
 device: cpu         # cuda for the pixel embedding (SPEC §6: 1-2 hours on a GPU)
 # Datasets and trained embeddings are cached here, keyed by the settings that determine them.
 cache_dir: ${oc.env:DYNE_CACHE,${hydra:runtime.cwd}/.dyne_cache}
+
+hydra:
+  callbacks:
+    check_config:  # refuses bad values before the run or sweep directory is made
+      _target_: dyne_torchrl.config.CheckConfig

@@ -10,9 +10,11 @@ holds a ``manifest.json`` (kind and key, written last) next to the artifact's ow
   artifact (e.g. the jobs of a Hydra multirun), and the later ones reuse the first one's result.
 - Reuse is checked: the manifest of an existing artifact must match the expected key, and a
   failure to read it is reported as an :class:`ArtifactError` naming the directory and the fix.
-- The manifest records a SHA-256 of every file. When an artifact fails to load, the checksums
-  tell a corrupt artifact (its bytes changed: delete and rebuild it) from an intact one that
-  this machine cannot load (a device, a package, a version: fix that, keep the artifact).
+- Reuse is verified: the manifest records a SHA-256 of every file, and every file is checked
+  against it before the artifact is loaded, so a changed byte is an error naming the file (the
+  artifact is corrupt: delete it and it is rebuilt), never data silently trained or acted on.
+  An artifact that passes and still fails to load is intact: the cause is this machine (a
+  device, a package, a version), and the artifact is kept.
 """
 
 from __future__ import annotations
@@ -29,6 +31,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TypeVar
 
+from dyne_torchrl.checkpoint import file_sha256
+
 logger = logging.getLogger(__name__)
 
 T = TypeVar("T")
@@ -42,33 +46,43 @@ class ArtifactError(RuntimeError):
 
 def file_checksums(path: Path) -> dict[str, str]:
     """SHA-256 of every file under ``path`` (the manifest excluded), by relative path."""
-    sums = {}
-    for file in sorted(p for p in path.rglob("*") if p.is_file() and p.name != MANIFEST):
-        digest = hashlib.sha256()
-        with open(file, "rb") as handle:
-            for block in iter(lambda: handle.read(1 << 20), b""):
-                digest.update(block)
-        sums[str(file.relative_to(path))] = digest.hexdigest()
-    return sums
+    files = sorted(p for p in path.rglob("*") if p.is_file() and p.name != MANIFEST)
+    return {str(file.relative_to(path)): file_sha256(file) for file in files}
+
+
+def verify_checksums(path: Path, manifest: Mapping[str, Any]) -> None:
+    """Raise an :class:`ArtifactError` naming every file of ``path`` that is missing or whose
+    bytes differ from the SHA-256 its manifest recorded; a file the manifest does not list is
+    never read by a loader and is left alone.
+
+    An artifact made before manifests recorded checksums cannot be verified: it is used as it
+    is, with a warning.
+    """
+    recorded = manifest.get("files")
+    if recorded is None:
+        logger.warning("%s predates checksums: its files cannot be verified", path)
+        return
+    damaged = []
+    for name, expected in sorted(recorded.items()):
+        file = path / name
+        if not file.is_file():
+            damaged.append(f"{file} is missing")
+        elif file_sha256(file) != expected:
+            damaged.append(f"{file} does not match its recorded SHA-256")
+    if damaged:
+        raise ArtifactError(
+            f"The cached artifact {path} is corrupt: {'; '.join(damaged)}. Its files changed "
+            f"after it was built, so it must not be used. {_fix(path)}"
+        )
 
 
 def _load_failure(path: Path, manifest: dict[str, Any], err: Exception) -> ArtifactError:
-    """What a failed load means: corrupt only if the bytes differ from the manifest's sums."""
-    recorded = manifest.get("files")
-    if recorded is None:
+    """What a failed load of a verified artifact means: the cause is not in its bytes."""
+    if manifest.get("files") is None:
         return ArtifactError(
             f"{path} could not be loaded ({err!r}); it predates checksums, so whether its files "
             f"are damaged is unknown. If the error names a device, a package or a version, fix "
             f"that and keep the artifact; if it is about the files' contents: {_fix(path)}"
-        )
-    found = file_checksums(path)
-    changed = sorted(
-        name for name in set(recorded) | set(found) if recorded.get(name) != found.get(name)
-    )
-    if changed:
-        return ArtifactError(
-            f"{path} is corrupt: {', '.join(changed)} differ from the checksums recorded when it "
-            f"was built ({err!r}). {_fix(path)}"
         )
     return ArtifactError(
         f"{path} is intact (its files match their checksums) but could not be loaded here: "
@@ -101,7 +115,7 @@ def file_lock(path: Path) -> Iterator[None]:
 
 
 def _fix(path: Path) -> str:
-    return f"Delete it to rebuild it from scratch: rm -r '{path}'"
+    return f"Delete that artifact directory; it is rebuilt on the next run: rm -r '{path}'"
 
 
 def read_manifest(path: Path, kind: str, key: Mapping[str, Any]) -> dict[str, Any]:
@@ -144,11 +158,13 @@ def build_or_load(
         key: everything that determines the artifact (JSON-able), stored in its manifest.
         build: writes the artifact's files into the directory it is given; may return a
             JSON-able mapping of extra information to keep in the manifest under ``"info"``.
-        load: reads the artifact back; any exception it raises becomes an ArtifactError.
+        load: reads the artifact back, once its files matched their recorded checksums; any
+            exception it raises becomes an ArtifactError.
     """
     path = artifact_path(cache_dir, kind, key)
     with file_lock(path.with_name(path.name + ".lock")):
-        if path.exists():
+        reused = path.exists()
+        if reused:
             logger.info("Reusing %s %s", kind, path)
         else:
             logger.info("Building %s %s", kind, path)
@@ -169,6 +185,8 @@ def build_or_load(
                 shutil.rmtree(tmp, ignore_errors=True)
                 raise
     manifest = read_manifest(path, kind, key)
+    if reused:  # a build just summed these very files
+        verify_checksums(path, manifest)
     try:
         return load(path, manifest)
     except ArtifactError:

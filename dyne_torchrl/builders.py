@@ -34,6 +34,7 @@ from torchrl.modules import (
 )
 from torchrl.objectives import SACLoss, SoftUpdate, TD3Loss, ValueEstimators
 
+from dyne_torchrl.config import ConfigError, observation_problems, raise_problems
 from dyne_torchrl.data.plan_returns import STEPS_TO_NEXT_OBS, PlanReturns
 from dyne_torchrl.embedding import (
     EmbeddingConfig,
@@ -43,7 +44,6 @@ from dyne_torchrl.embedding import (
     train_or_load_pixel_embedding,
 )
 from dyne_torchrl.envs import (
-    OBSERVATION_KINDS,
     ActionSequenceDecode,
     StateEncoderTransform,
     make_env,
@@ -68,7 +68,6 @@ AGENTS = ("td3", "dyne_td3", "pixel_td3")
 LOGGERS = ("csv", "wandb", "tensorboard")
 UPDATES = ("auto", "lean", "torchrl")  # agent.update
 LATENT_AGENTS = ("dyne_td3", "dyne_sac")  # act through a DynE decoder
-EMBEDDINGS = ("state", "pixels")  # DynE from states; SA-DynE from pixels (SPEC §6)
 LATENT_KEY = "latent_action"
 PLAN_STEP_KEY = "plan_step"
 
@@ -81,39 +80,18 @@ def resolve_device(name: str) -> torch.device:
 
 
 def check_observation(cfg: DictConfig, agent: str | None = None) -> str:
-    """Checks that ``obs`` and ``embedding`` fit (and ``agent``, if given); returns ``obs``.
-
-    From pixels, every embedding user needs the pixel embedding; only ``pixel_td3`` (which has
-    no embedding) may run with another.
-    """
-    obs, embedding = cfg.obs.name, cfg.embedding.name
-    if obs not in OBSERVATION_KINDS:
-        raise ValueError(f"Unknown obs {obs!r}. Valid values: {', '.join(OBSERVATION_KINDS)}.")
-    if embedding not in EMBEDDINGS:
-        raise ValueError(f"Unknown embedding {embedding!r}. Valid values: {', '.join(EMBEDDINGS)}.")
-    if obs == "state" and embedding == "pixels":
-        raise ValueError(
-            "embedding=pixels is the SA-DynE embedding learnt from pixels: add obs=pixels, or "
-            "drop embedding=pixels (embedding=state) to stay with obs=state."
-        )
-    if obs == "pixels" and embedding != "pixels" and agent != "pixel_td3":
-        user = f"agent={agent}" if agent is not None else "the embedding"
-        raise ValueError(
-            f"obs=pixels with {user} needs the SA-DynE embedding from pixels: drop "
-            f"embedding={embedding} (obs=pixels selects it) or add embedding=pixels (or "
-            "agent=pixel_td3 for TD3 on raw pixels)."
-        )
-    return obs
+    """Checks that ``env``, ``obs`` and ``embedding`` fit (and ``agent``, if given): the rules
+    of :func:`~dyne_torchrl.config.observation_problems`; returns ``obs``."""
+    raise_problems(observation_problems(cfg, agent))
+    return cfg.obs.name
 
 
 def check_agent(cfg: DictConfig) -> str:
     """Checks that ``agent``, ``obs`` and ``embedding`` fit; returns the agent's name."""
     name = cfg.agent.name
     if name not in AGENTS:
-        raise ValueError(f"Unknown agent {name!r}. Valid agents: {', '.join(AGENTS)}.")
-    obs = check_observation(cfg, name)
-    if name == "pixel_td3" and obs != "pixels":
-        raise ValueError("agent=pixel_td3 is TD3 on raw pixels: add obs=pixels.")
+        raise ConfigError(f"Unknown agent {name!r}. Valid agents: {', '.join(AGENTS)}.")
+    check_observation(cfg, name)
     return name
 
 
@@ -288,16 +266,19 @@ class Agent:
             self.exploration_policy.random = random
 
 
-def make_collector(
-    cfg: DictConfig, env: TransformedEnv, policy, steps: int, device: torch.device
-) -> Collector:
-    """TorchRL's collector of ``steps`` more raw steps (whole batches) on ``env``."""
-    frames_per_batch = cfg.agent.frames_per_batch
+def make_collector(cfg: DictConfig, env: TransformedEnv, policy, device: torch.device) -> Collector:
+    """TorchRL's collector of batches of ``cfg.agent.frames_per_batch`` raw steps on ``env``,
+    until the caller stops iterating.
+
+    Unbounded on purpose: a collector that reaches its ``total_frames`` closes its env, and the
+    training loop steps the same env with one collector per segment between checkpoints
+    (``dyne_torchrl.run_loop``; shut each down with ``close_env=False``).
+    """
     return Collector(
         env,
         policy,
-        frames_per_batch=frames_per_batch,
-        total_frames=-(-steps // frames_per_batch) * frames_per_batch,
+        frames_per_batch=cfg.agent.frames_per_batch,
+        total_frames=-1,
         device=device,
         # Our policies keep no per-episode state that InitTracker would reset (the plan
         # executor carries its own): nothing to append to the env.

@@ -14,11 +14,18 @@ small state plus what changed. A resume replays the chunks into the empty buffer
 from the last multiple of the buffer's capacity that still matters, so that every row lands at the
 index it had (a buffer that wrapped around included) and sampling continues exactly; chunks no
 checkpoint can need any more are deleted after the swap.
+
+Every file is verified before it is used: the checkpoint's ``manifest.json`` records the SHA-256
+of ``state.pt`` and of every replay chunk the checkpoint needs, the resolved config of the run
+(for :func:`config_differences`, so that a resume with other settings is refused) and, for a run
+that ended between two checkpoints, its final evaluation (:func:`record_final_evaluation`).
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
+import json
 import os
 import shutil
 from collections.abc import Iterator
@@ -32,10 +39,21 @@ from tensordict import TensorDict
 CHECKPOINT = "checkpoint"
 EVAL_LOG = "eval.csv"
 REPLAY = "replay"
+MANIFEST = "manifest.json"
+FORMAT = 2  # 1: no manifest (no checksums, no config, resumes that were not exact)
 
 
 class CheckpointError(RuntimeError):
     """A checkpoint cannot be used."""
+
+
+def file_sha256(file: Path) -> str:
+    """The SHA-256 of a file's bytes, read in 1 MiB blocks."""
+    digest = hashlib.sha256()
+    with open(file, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def _replace_dir(tmp: Path, final: Path) -> None:
@@ -48,22 +66,109 @@ def _replace_dir(tmp: Path, final: Path) -> None:
     shutil.rmtree(old, ignore_errors=True)
 
 
-def save_checkpoint(run_dir: Path, state: dict[str, Any], replay_buffer) -> None:
-    """Atomically write ``state`` (tensors and plain containers) and the replay rows added since
-    the last checkpoint (``state`` gains ``replay_written``, the buffer's write count)."""
+def save_checkpoint(
+    run_dir: Path, state: dict[str, Any], replay_buffer, config: dict[str, Any] | None = None
+) -> None:
+    """Atomically write ``state`` (tensors and plain containers), the replay rows added since
+    the last checkpoint (``state`` gains ``replay_written``, the buffer's write count) and the
+    manifest: the checksums of both and ``config``, the run's resolved settings."""
     run_dir = Path(run_dir)
-    previous = _checkpoint_path(run_dir)
-    saved = 0
-    if previous is not None:
-        saved = int(torch.load(previous / "state.pt", weights_only=True).get("replay_written", 0))
-    state = {**state, "replay_written": save_replay_rows(run_dir, replay_buffer, saved)}
+    previous = read_manifest(run_dir) if checkpoint_dir(run_dir) is not None else None
+    saved = int(previous["replay_written"]) if previous else 0
+    written, chunk = save_replay_rows(run_dir, replay_buffer, saved)
+    state = {**state, "replay_written": written}
+    capacity = int(replay_buffer.storage.max_size)
+    start = _replay_start(written, capacity)
+    sums = {**(previous["replay"] if previous else {}), **chunk}
+    needed = {name: sha for name, sha in sums.items() if _chunk_range(name)[1] > start}
     tmp = run_dir / f".{CHECKPOINT}.tmp"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     torch.save(state, tmp / "state.pt")
+    manifest = {
+        "format": FORMAT,
+        "state_sha256": file_sha256(tmp / "state.pt"),
+        "replay_written": written,
+        "replay": needed,
+        "config": config,
+        "final_evaluation": None,
+    }
+    _write_manifest(tmp, manifest)
     _replace_dir(tmp, run_dir / CHECKPOINT)
     write_eval_log(run_dir, state["eval_history"])
-    _drop_unneeded_chunks(run_dir, state["replay_written"], replay_buffer.storage.max_size)
+    _drop_unneeded_chunks(run_dir, written, capacity)
+
+
+def _write_manifest(folder: Path, manifest: dict[str, Any]) -> None:
+    with atomic_file(folder / MANIFEST) as tmp:
+        tmp.write_text(json.dumps(manifest, indent=1, sort_keys=True))
+
+
+def read_manifest(run_dir: Path) -> dict[str, Any]:
+    """The manifest of ``run_dir``'s checkpoint (see the module docstring); a
+    :class:`CheckpointError` naming the fix when there is none or it cannot be read."""
+    path = checkpoint_dir(Path(run_dir))
+    if path is None:
+        raise CheckpointError(f"{run_dir} holds no checkpoint.")
+    file = path / MANIFEST
+    fix = (
+        f"Delete {path} and {Path(run_dir) / REPLAY} to start the run over, or point "
+        "hydra.run.dir at another run."
+    )
+    if not file.exists():
+        raise CheckpointError(
+            f"{path} has no {MANIFEST}: it was written by an earlier version of dyne-torchrl, "
+            f"without the checksums and settings that a resume verifies. {fix}"
+        )
+    try:
+        manifest = json.loads(file.read_text())
+        if manifest.get("format") != FORMAT:
+            raise ValueError(f"format {manifest.get('format')!r}, this version reads {FORMAT}")
+        manifest["replay_written"] = int(manifest["replay_written"])
+        if not isinstance(manifest["state_sha256"], str) or not isinstance(
+            manifest["replay"], dict
+        ):
+            raise ValueError("state_sha256 must be a string and replay a mapping")
+    except (ValueError, KeyError, TypeError, AttributeError) as error:
+        raise CheckpointError(f"{file} cannot be read ({error}). {fix}") from error
+    return manifest
+
+
+def record_final_evaluation(run_dir: Path, step: int, value: float) -> None:
+    """Record the evaluation of a run that ended at ``step``, between two checkpoints, without
+    moving its checkpoint: a longer ``total_steps`` later continues from that checkpoint, where
+    the same run with the longer budget from the start also went on, and drops this record."""
+    path = checkpoint_dir(Path(run_dir))
+    manifest = read_manifest(run_dir)
+    manifest["final_evaluation"] = [int(step), float(value)]
+    _write_manifest(path, manifest)
+    state_history = torch.load(path / "state.pt", weights_only=True)["eval_history"]
+    write_eval_log(run_dir, [*state_history, (step, value)])
+
+
+def verify_checkpoint(run_dir: Path) -> dict[str, Any]:
+    """Check ``state.pt`` and every replay chunk the checkpoint needs against the manifest's
+    SHA-256 (before anything is loaded); return the manifest. A mismatch or a missing file is
+    a :class:`CheckpointError` naming the file and the fix."""
+    run_dir = Path(run_dir)
+    manifest = read_manifest(run_dir)
+    path = checkpoint_dir(run_dir)
+    files = [(path / "state.pt", manifest["state_sha256"])]
+    files += [(run_dir / REPLAY / name, sha) for name, sha in sorted(manifest["replay"].items())]
+    for file, expected in files:
+        if not file.exists():
+            raise CheckpointError(
+                f"{file} is missing: the checkpoint in {path} needs it. Delete {path} and "
+                f"{run_dir / REPLAY} to start the run over."
+            )
+        if file_sha256(file) != expected:
+            raise CheckpointError(
+                f"{file} is corrupt: its SHA-256 differs from the one recorded in "
+                f"{path / MANIFEST} when it was written. The run cannot resume from it (this "
+                f"version keeps one checkpoint): delete {path} and {run_dir / REPLAY} to start "
+                "the run over."
+            )
+    return manifest
 
 
 def refuse_overwrite(run_dir: Path, resume: bool) -> None:
@@ -139,30 +244,43 @@ def restore_training_state(
     return [(int(step), float(value)) for step, value in state["eval_history"]]
 
 
-def _checkpoint_path(run_dir: Path) -> Path | None:
+def checkpoint_dir(run_dir: Path) -> Path | None:
+    """The directory of ``run_dir``'s last complete checkpoint, or None if it has none."""
+    run_dir = Path(run_dir)
     for path in (run_dir / CHECKPOINT, run_dir / f"{CHECKPOINT}.old"):
         if (path / "state.pt").exists():
             return path  # .old: killed between the two renames of a swap
     return None
 
 
-def load_checkpoint(run_dir: Path, replay_buffer, device: torch.device) -> dict[str, Any] | None:
-    """The last complete checkpoint of ``run_dir`` (its buffer loaded), or None if there is none."""
-    path = _checkpoint_path(Path(run_dir))
+def load_checkpoint(
+    run_dir: Path, replay_buffer, device: torch.device, verify: bool = True
+) -> dict[str, Any] | None:
+    """The last complete checkpoint of ``run_dir`` (its buffer loaded), or None if there is none.
+
+    Its files are checked against the manifest first (:func:`verify_checkpoint`); ``verify=False``
+    skips that for a caller that has just verified them. ``state["final_evaluation"]`` is the
+    manifest's record of :func:`record_final_evaluation` (None when the run ended on its
+    checkpoint).
+    """
+    run_dir = Path(run_dir)
+    path = checkpoint_dir(run_dir)
     if path is None:
         return None
+    manifest = verify_checkpoint(run_dir) if verify else read_manifest(run_dir)
     try:
         state = torch.load(path / "state.pt", map_location=device, weights_only=True)
-        if (path / "replay").exists():  # a checkpoint from before the incremental replay
-            replay_buffer.loads(path / "replay")
-        elif state.get("replay_written"):
-            load_replay_rows(Path(run_dir), replay_buffer, int(state["replay_written"]))
+        if state.get("replay_written"):
+            load_replay_rows(run_dir, replay_buffer, int(state["replay_written"]))
+    except CheckpointError:
+        raise
     except Exception as error:
         raise CheckpointError(
             f"The checkpoint in {path} cannot be read ({type(error).__name__}: {error}). Delete "
-            f"that directory and {Path(run_dir) / REPLAY} to start the run over, or point "
+            f"that directory and {run_dir / REPLAY} to start the run over, or point "
             "hydra.run.dir at another run."
         ) from error
+    state["final_evaluation"] = manifest.get("final_evaluation")
     return state
 
 
@@ -170,12 +288,14 @@ def _chunk_name(start: int, end: int) -> str:
     return f"rows-{start:012d}-{end:012d}.pt"
 
 
+def _chunk_range(name: str) -> tuple[int, int]:
+    _, start, end = Path(name).stem.split("-")
+    return int(start), int(end)
+
+
 def _chunks(run_dir: Path) -> list[tuple[int, int, Path]]:
     """``(start, end, file)`` of every replay chunk, by start."""
-    found = []
-    for file in (run_dir / REPLAY).glob("rows-*-*.pt"):
-        _, start, end = file.stem.split("-")
-        found.append((int(start), int(end), file))
+    found = [(*_chunk_range(f.name), f) for f in (run_dir / REPLAY).glob("rows-*-*.pt")]
     return sorted(found)
 
 
@@ -185,21 +305,24 @@ def _replay_start(written: int, capacity: int) -> int:
     return capacity * (max(0, written - capacity) // capacity)
 
 
-def save_replay_rows(run_dir: Path, replay_buffer, saved: int) -> int:
+def save_replay_rows(run_dir: Path, replay_buffer, saved: int) -> tuple[int, dict[str, str]]:
     """Write the rows the buffer received after its first ``saved`` ones as one chunk (atomic);
-    return its write count. Rows already overwritten (more than a capacity since ``saved``)
-    are gone: the chunk starts at the oldest row still stored."""
+    return its write count and ``{chunk name: SHA-256}`` of the chunk written (empty if none).
+    Rows already overwritten (more than a capacity since ``saved``) are gone: the chunk starts
+    at the oldest row still stored."""
     written, capacity = int(replay_buffer.write_count), int(replay_buffer.storage.max_size)
     start = max(saved, written - capacity)
     for first, _, file in _chunks(Path(run_dir)):
         if first >= saved:  # written by a checkpoint that was killed before its swap
             file.unlink()
-    if written > start:
-        rows = replay_buffer.storage.get(torch.arange(start, written) % capacity)
-        folder = Path(run_dir) / REPLAY
-        folder.mkdir(parents=True, exist_ok=True)
-        atomic_save(rows.cpu().to_dict(), folder / _chunk_name(start, written))
-    return written
+    if written <= start:
+        return written, {}
+    rows = replay_buffer.storage.get(torch.arange(start, written) % capacity)
+    folder = Path(run_dir) / REPLAY
+    folder.mkdir(parents=True, exist_ok=True)
+    file = folder / _chunk_name(start, written)
+    atomic_save(rows.cpu().to_dict(), file)
+    return written, {file.name: file_sha256(file)}
 
 
 def load_replay_rows(run_dir: Path, replay_buffer, written: int) -> None:

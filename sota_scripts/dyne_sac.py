@@ -27,6 +27,7 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.objectives import SoftUpdate
 from tqdm import tqdm
 
+from dyne_torchrl import run_loop, training
 from dyne_torchrl.builders import (
     check_observation,
     make_embedding,
@@ -35,42 +36,29 @@ from dyne_torchrl.builders import (
     make_sac,
     resolve_device,
 )
-from dyne_torchrl.checkpoint import (
-    load_checkpoint,
-    refuse_overwrite,
-    restore_training_state,
-    save_checkpoint,
-    training_state,
-)
 from dyne_torchrl.config import check_config
 from dyne_torchrl.envs.action_sequence import RAW_STEPS
-from dyne_torchrl.training import (
-    EVAL_SEED,
-    check_finite,
-    close_logger,
-    configure_torch,
-    evaluate,
-    log_metrics,
-)
+from dyne_torchrl.training import EVAL_SEED
 
 log = logging.getLogger("dyne_sac")
 
 
 @hydra.main(config_path="../conf", config_name="dyne_sac", version_base=None)
 def main(cfg: DictConfig) -> float:
-    return run(cfg, Path(HydraConfig.get().runtime.output_dir))
+    with run_loop.exit_on_bad_input():
+        return run(cfg, Path(HydraConfig.get().runtime.output_dir))
 
 
 def run(cfg: DictConfig, run_dir: Path) -> float:
     """Train DynE-SAC with outputs in ``run_dir``; return the mean evaluation return over the
     run (the score ``dyne_td3.py`` returns too)."""
-    check_config(cfg)
+    check_config(cfg, run_dir)
     check_observation(cfg, "dyne_sac")
     device = resolve_device(cfg.device)
-    refuse_overwrite(run_dir, cfg.resume)
-    configure_torch()
-    torch.manual_seed(cfg.seed)
+    resume = run_loop.check_resume(cfg, run_dir)
+    training.configure_torch()
     decoder, state_encoder, geometry = make_embedding(cfg, "dyne_sac", device, run_dir)
+    torch.manual_seed(cfg.seed)  # after the embedding: the same draws, trained or cached
     train_env = make_latent_env(cfg, decoder, seed=cfg.seed, state_encoder=state_encoder)
     eval_env = make_latent_env(
         cfg, decoder, cfg.eval_episodes, EVAL_SEED, device, state_encoder=state_encoder
@@ -84,44 +72,36 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
     storage = LazyTensorStorage(int(cfg.agent.buffer_size), device=device)
     replay_buffer = TensorDictReplayBuffer(storage=storage, batch_size=cfg.agent.batch_size)
     logger = make_logger(cfg, run_dir, f"{cfg.env.name}-dyne_sac-seed{cfg.seed}")
-    log_metrics(logger, geometry, 0)
+    training.log_metrics(logger, geometry, 0)
+
+    def evaluate(step: int) -> float:
+        eval_env.set_seed(EVAL_SEED + step)  # the episodes dyne_td3.py evaluates at this step
+        return training.evaluate(actor, eval_env, eval_steps)
 
     modules = {"loss": loss, "optimizer": optimizer}
-    steps, frames, updates, history = 0, 0, 0, []
-    state = load_checkpoint(run_dir, replay_buffer, device) if cfg.resume else None
-    if state is not None:
-        history = restore_training_state(state, modules)
-        steps, frames, updates = int(state["steps"]), int(state["frames"]), int(state["updates"])
-        log.info("Resumed %s at step %d", run_dir, steps)
-
-    def evaluate_and_checkpoint() -> float:
-        eval_env.set_seed(EVAL_SEED + steps)  # the episodes dyne_td3.py evaluates at this step
-        value = evaluate(actor, eval_env, eval_steps)
-        history.append((steps, value))
-        state = training_state(modules, history, steps=steps, frames=frames, updates=updates)
-        save_checkpoint(run_dir, state, replay_buffer)
-        log_metrics(logger, {"eval/return": value}, steps)
-        return value
-
-    if not history:
-        evaluate_and_checkpoint()
-    last_eval = history[-1][1]
-    if steps < cfg.total_steps:
+    run = run_loop.CheckpointedRun(
+        cfg, run_dir, modules, replay_buffer, evaluate, logger, device, frames=0, updates=0
+    )
+    run.start(resume)
+    steps, frames, updates = run.steps, run.counters["frames"], run.counters["updates"]
+    random_frames = math.ceil(cfg.agent.init_random_steps / decoder.k)
+    progress = tqdm(total=cfg.total_steps, initial=steps, desc="dyne_sac", unit="step")
+    for stop in run.segments():  # each ends at a checkpoint; a resumed run starts one
         train_env.set_seed(cfg.seed + steps)
-        random_frames = max(0, math.ceil(cfg.agent.init_random_steps / decoder.k) - frames)
         collector = Collector(
             train_env,
             actor,
             frames_per_batch=cfg.agent.frames_per_batch,
             total_frames=-1,  # the budget is in raw steps, counted below
-            init_random_frames=random_frames,
+            init_random_frames=max(0, random_frames - frames),
             device=device,
             auto_register_policy_transforms=False,  # the actor keeps no per-episode state
         )
-        progress = tqdm(total=cfg.total_steps, initial=steps, desc="dyne_sac", unit="step")
         for batch in collector:
             raw = int(batch["next", RAW_STEPS].sum())
             steps, frames = steps + raw, frames + batch.numel()
+            if steps >= stop:
+                run_loop.end_episodes(batch)  # the checkpoint's cut, before the batch is stored
             replay_buffer.extend(batch.reshape(-1))
             metrics = {}
             if frames > random_frames and len(replay_buffer) >= cfg.agent.batch_size:
@@ -136,21 +116,18 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
                     updates += 1
                     metrics = losses
                 metrics = {f"train/{key}": float(value.detach()) for key, value in metrics.items()}
-                check_finite(metrics, steps)
-            log_metrics(logger, metrics, steps)
-            if steps // cfg.eval_every > (steps - raw) // cfg.eval_every:
-                last_eval = evaluate_and_checkpoint()
+                training.check_finite(metrics, steps)
+            training.log_metrics(logger, metrics, steps)
             progress.update(raw)
-            progress.set_postfix(eval_return=f"{last_eval:.1f}")
-            if steps >= cfg.total_steps:
+            progress.set_postfix(eval_return=f"{run.last_return:.1f}")
+            if steps >= stop:
                 break
-        progress.close()
-        collector.shutdown()
-        if history[-1][0] != steps:
-            last_eval = evaluate_and_checkpoint()
-    close_logger(logger)
-    score = sum(value for _, value in history) / len(history)
-    log.info("Final evaluation return %.2f at step %d, score %.2f", last_eval, steps, score)
+        collector.shutdown(close_env=False)  # the next segment's collector steps the same env
+        run.end_segment(steps, frames=frames, updates=updates)
+    progress.close()
+    training.close_logger(logger)
+    score = run.score()
+    log.info("Final evaluation return %.2f at step %d, score %.2f", run.last_return, steps, score)
     return score
 
 

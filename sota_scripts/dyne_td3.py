@@ -25,7 +25,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 from tqdm import tqdm
 
-from dyne_torchrl import builders, checkpoint, training
+from dyne_torchrl import builders, run_loop, training
 from dyne_torchrl.config import check_config, warn_ignored_settings
 from dyne_torchrl.training import EVAL_SEED
 
@@ -34,26 +34,27 @@ log = logging.getLogger("dyne_td3")
 
 @hydra.main(config_path="../conf", config_name="config", version_base=None)
 def main(cfg: DictConfig) -> float:
-    return run(cfg, Path(HydraConfig.get().runtime.output_dir))
+    with run_loop.exit_on_bad_input():
+        return run(cfg, Path(HydraConfig.get().runtime.output_dir))
 
 
 def run(cfg: DictConfig, run_dir: Path) -> float:
     """Train the agent of ``cfg`` with outputs in ``run_dir``; return the run's score, its mean
     evaluation return over all its evaluations (the objective ``hydra/sweeper=optuna_nu``
     maximizes; ``dyne_torchrl.statistics.run_score``)."""
-    check_config(cfg)  # a multirun's jobs and direct callers skip the Hydra callback
+    check_config(cfg, run_dir)  # direct callers skip the Hydra callback
     if HydraConfig.initialized():
         warn_ignored_settings(cfg, list(HydraConfig.get().overrides.task))
     device = builders.resolve_device(cfg.device)
     agent_name = builders.check_agent(cfg)
-    checkpoint.refuse_overwrite(run_dir, cfg.resume)
+    resume = run_loop.check_resume(cfg, run_dir)
     training.configure_torch()
-    torch.manual_seed(cfg.seed)
     timings = {}
 
     start = time.perf_counter()
     decoder, state_encoder, geometry = builders.make_embedding(cfg, agent_name, device, run_dir)
     timings["time/embedding_s"] = time.perf_counter() - start
+    torch.manual_seed(cfg.seed)  # after the embedding: the same draws, trained or cached
 
     def rl_env(num_envs=None, seed=cfg.seed, env_device=None):  # the run's decoder and encoder
         return builders.make_rl_env(cfg, decoder, num_envs, seed, env_device, state_encoder)
@@ -66,43 +67,32 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
     update, sample = builders.make_update_step(cfg, agent, replay_buffer, critic_opt, actor_opt)
     logger = builders.make_logger(cfg, run_dir, f"{cfg.env.name}-{agent_name}-seed{cfg.seed}")
     training.log_metrics(logger, geometry, 0)  # beside the returns on a dashboard
+
+    def evaluate(step: int) -> float:  # the same episodes for every run at a step
+        eval_env.set_seed(EVAL_SEED + step)
+        return training.evaluate(agent.policy, eval_env, cfg.env.max_episode_steps)
+
     modules = {"loss": agent.loss, "critic_optimizer": critic_opt, "actor_optimizer": actor_opt}
-    steps, updates, history = 0, 0, []
-    state = checkpoint.load_checkpoint(run_dir, replay_buffer, device) if cfg.resume else None
-    if state is not None:
-        history = checkpoint.restore_training_state(state, modules)
-        steps, updates = int(state["steps"]), int(state["updates"])
-        log.info("Resumed %s at step %d", run_dir, steps)
-
-    def evaluate_and_checkpoint() -> float:
-        eval_env.set_seed(EVAL_SEED + steps)
-        value = training.evaluate(agent.policy, eval_env, cfg.env.max_episode_steps)
-        history.append((steps, value))
-        state = checkpoint.training_state(modules, history, steps=steps, updates=updates)
-        checkpoint.save_checkpoint(run_dir, state, replay_buffer)
-        training.log_metrics(logger, {"eval/return": value}, steps)
-        return value
-
-    if not history:
-        evaluate_and_checkpoint()  # the untrained policy, as the reference does
-    last_eval = history[-1][1]
-    remaining = max(0, cfg.total_steps - steps)
-    if remaining:
-        # A resumed run starts a fresh episode; reseeding keeps it reproducible.
+    run = run_loop.CheckpointedRun(
+        cfg, run_dir, modules, replay_buffer, evaluate, logger, device, updates=0
+    )
+    run.start(resume)  # the checkpoint, or the untrained policy's evaluation (the reference's)
+    steps, updates, warmup = run.steps, run.counters["updates"], cfg.agent.init_random_steps
+    progress = tqdm(total=cfg.total_steps, initial=steps, desc=agent_name, unit="step")
+    start, start_steps = time.perf_counter(), steps
+    phases = training.PhaseTimer()
+    for stop in run.segments():  # each ends at a checkpoint; a resumed run starts one
         train_env.set_seed(cfg.seed + steps)
-        policy = agent.exploration_policy
-        collector = builders.make_collector(cfg, train_env, policy, remaining, device)
-        warmup = cfg.agent.init_random_steps
         agent.act_randomly(steps < warmup)
-        progress = tqdm(total=cfg.total_steps, initial=steps, desc=agent_name, unit="step")
-        start, start_steps = time.perf_counter(), steps
-        phases = training.PhaseTimer()
+        collector = builders.make_collector(cfg, train_env, agent.exploration_policy, device)
         for batch in collector:
             phases.lap("collect")  # env steps and the exploration policy, in the collector
             steps += batch.numel()
             metrics = {}
             if (episode_return := training.ended_episode_return(batch)) is not None:
                 metrics["train/episode_reward"] = episode_return
+            if steps >= stop:
+                run_loop.end_episodes(batch)  # the checkpoint's cut, before the batch is stored
             if (stored := agent.transitions(batch)) is not None:
                 replay_buffer.extend(stored)
             phases.lap("store")
@@ -118,19 +108,17 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
             training.check_finite(metrics, steps)
             metrics["time/steps_per_s"] = (steps - start_steps) / (time.perf_counter() - start)
             training.log_metrics(logger, metrics, steps)
-            if steps // cfg.eval_every > (steps - batch.numel()) // cfg.eval_every:
-                phases.lap("log")
-                last_eval = evaluate_and_checkpoint()
-                phases.lap("eval_checkpoint")
             progress.update(batch.numel())
             rate = f"{metrics['time/steps_per_s']:.0f}"
-            progress.set_postfix(steps_per_s=rate, eval_return=f"{last_eval:.1f}")
+            progress.set_postfix(steps_per_s=rate, eval_return=f"{run.last_return:.1f}")
             phases.lap("log")
-        progress.close()
-        collector.shutdown()
-        if history[-1][0] != steps:
-            last_eval = evaluate_and_checkpoint()
+            if steps >= stop:
+                break
+        collector.shutdown(close_env=False)  # the next segment's collector steps the same env
+        run.end_segment(steps, updates=updates)
         phases.lap("eval_checkpoint")
+    progress.close()
+    if steps > start_steps:
         timings["time/training_s"] = time.perf_counter() - start
         timings.update({f"time/{phase}_s": value for phase, value in phases.seconds.items()})
     log.info("Wall clock by phase: %s", ", ".join(f"{k[5:]} {v:.1f}" for k, v in timings.items()))
@@ -140,9 +128,9 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
         env = rl_env(None, EVAL_SEED, device)
         training.record_video(agent.policy, env, video, length, logger=logger, step=steps)
     training.close_logger(logger)
-    score = sum(value for _, value in history) / len(history)
+    score = run.score()
     log.info("Final evaluation return %.2f at step %d, score (mean over the run) %.2f (%s)",
-             last_eval, steps, score, run_dir)  # fmt: skip
+             run.last_return, run.steps, score, run_dir)  # fmt: skip
     return score
 
 

@@ -16,6 +16,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
+from dyne_torchrl import run_loop
 from dyne_torchrl.builders import check_observation, make_logger
 from dyne_torchrl.config import check_config
 from dyne_torchrl.embedding import (
@@ -36,6 +37,12 @@ def _log_metrics(stage: str, metrics: dict) -> None:
 
 @hydra.main(config_path="../conf", config_name="train_embedding", version_base=None)
 def main(cfg: DictConfig) -> None:
+    with run_loop.exit_on_bad_input():
+        train(cfg)
+
+
+def train(cfg: DictConfig) -> None:
+    """Train (or read from the cache) the embedding of ``cfg`` and log its figures."""
     check_config(cfg)
     configure_torch()
     if check_observation(cfg) == "pixels":

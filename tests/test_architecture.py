@@ -19,7 +19,7 @@ LAYERS = [
     {"data"},  # random-behaviour datasets, plan returns
     {"objectives"},  # the paper's equations as losses
     {"embedding", "lean_update"},  # embedding training; the default TD3 update
-    {"config", "training", "builders"},  # what the scripts assemble
+    {"config", "training", "builders", "run_loop"},  # what the scripts assemble
     {"anchors", "results", "statistics", "report"},  # documents from finished runs
     {"__init__"},
 ]
@@ -100,3 +100,20 @@ def test_no_private_name_crosses_a_module():
         if name.startswith("_") and not name.startswith("__")
     ]
     assert not private, private
+
+
+def test_every_subpackage_is_installed():
+    """pyproject.toml lists the packages by hand: a new folder missing there installs as
+    nothing outside an editable install."""
+    tomllib = pytest.importorskip("tomllib")  # Python 3.11+
+
+    listed = set(
+        tomllib.loads((PACKAGE.parent / "pyproject.toml").read_text())["tool"]["setuptools"][
+            "packages"
+        ]
+    )
+    folders = {
+        "dyne_torchrl" + "".join(f".{part}" for part in p.parent.relative_to(PACKAGE).parts)
+        for p in PACKAGE.rglob("__init__.py")
+    }
+    assert folders <= listed

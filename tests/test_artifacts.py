@@ -1,4 +1,5 @@
 import json
+import re
 
 import pytest
 
@@ -85,3 +86,30 @@ def test_an_intact_artifact_that_fails_to_load_is_not_called_corrupt(tmp_path):
     (path / "manifest.json").write_text(json.dumps(manifest))
     with pytest.raises(ArtifactError, match="predates checksums"):
         build_or_load(tmp_path, "thing", key, _build, needs_cuda)
+
+
+def test_a_changed_byte_is_refused_before_the_load(tmp_path):
+    """A file whose content still loads (here "43" for "42") is refused by its checksum before
+    the loader runs, naming the file and the fix; a file the manifest does not list is left
+    alone, and a missing one is named too."""
+    key = {"x": 1}
+    build_or_load(tmp_path, "thing", key, _build, _load)
+    path = artifact_path(tmp_path, "thing", key)
+    loads = []
+
+    def load(path, manifest):
+        loads.append(path)
+        return _load(path, manifest)
+
+    (path / "notes.txt").write_text("a user's file")
+    assert build_or_load(tmp_path, "thing", key, _build, load) == (42, {"note": "built"})
+    (path / "value.txt").write_text("43")
+    with pytest.raises(ArtifactError, match="corrupt") as error:
+        build_or_load(tmp_path, "thing", key, _build, load)
+    message = str(error.value)
+    assert f"{path / 'value.txt'} does not match its recorded SHA-256" in message
+    assert f"rm -r '{path}'" in message and "rebuilt on the next run" in message
+    assert len(loads) == 1  # the changed artifact was never loaded
+    (path / "value.txt").unlink()
+    with pytest.raises(ArtifactError, match=re.escape(f"{path / 'value.txt'} is missing")):
+        build_or_load(tmp_path, "thing", key, _build, load)

@@ -113,5 +113,5 @@ def test_missing_rows_are_reported(tmp_path):
     save_checkpoint(tmp_path, state(0), replay)
     for file in (tmp_path / "replay").iterdir():
         file.unlink()
-    with pytest.raises(CheckpointError, match="lacks replay rows"):
+    with pytest.raises(CheckpointError, match=r"rows-000000000000-000000000004\.pt is missing"):
         load_checkpoint(tmp_path, buffer(100), CPU)

@@ -29,7 +29,7 @@ def test_the_defaults_pass(config_name):
 
 @pytest.mark.parametrize(
     "override",
-    ["iso.decoder_coeff=abc", "eval_every=often", "agent.compile=maybe", "embedding.k=2.5"],
+    ["iso.decoder_coeff=abc", "agent.compile=maybe"],
 )
 def test_a_value_of_the_wrong_type_is_refused_while_composing(override):
     with pytest.raises((ConfigCompositionException, ValidationError)) as error:
@@ -78,6 +78,9 @@ def test_a_value_outside_its_choices_is_refused(overrides, message):
         ("embedding.eta=-1e-4", "embedding.eta=-0.0001 must be >= 0"),
         ("agent.batch_size=0", "agent.batch_size=0 must be > 0"),
         ("seed=-1", "seed=-1 must be >= 0"),
+        # Counts are whole numbers (1e6 is one), refused by the check rather than the schema.
+        ("eval_every=often", "eval_every=often must be a whole number"),
+        ("embedding.k=2.5", "embedding.k=2.5 must be a whole number"),
     ],
 )
 def test_a_number_out_of_its_range_is_refused(override, message):

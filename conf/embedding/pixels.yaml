@@ -13,7 +13,7 @@ stride: null                # window starts every `stride` steps; null: k (conse
 data_envs: 100              # batched envs generating the episodes
 warmup_steps: 0             # 0: stacks at t < 3 repeat the first frame (as CatFrames); 3: reference
 # state encoder e_s, action encoder e_a, two frame decoders
-epochs: 200
+encoder_epochs: 200
 windows_per_epoch: 10000    # windows_per_epoch // batch_size steps an epoch
 batch_size: 128
 lr: 3e-4                    # Adam (amsgrad); the decoder stage uses it too, as in the reference

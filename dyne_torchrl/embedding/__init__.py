@@ -9,7 +9,9 @@
   reload each embedding (``train_or_load_*``);
 - :mod:`~dyne_torchrl.embedding.artifact`: what an artifact holds, and the decoder artifact
   both embeddings share; :mod:`~dyne_torchrl.embedding.geometry`: the geometry every encoder and
-  decoder artifact records; :mod:`~dyne_torchrl.embedding.sweep`: its ν sweep.
+  decoder artifact records; :mod:`~dyne_torchrl.embedding.sweep`: its ν sweep;
+- :mod:`~dyne_torchrl.embedding.reuse`: :func:`load_embedding`, the embedding of a run's settings
+  (its overrides, as on the scripts' command lines) for code outside the scripts.
 """
 
 from dyne_torchrl.embedding.config import (
@@ -19,6 +21,7 @@ from dyne_torchrl.embedding.config import (
 )
 from dyne_torchrl.embedding.geometry import embedding_figures
 from dyne_torchrl.embedding.pixels import TrainedPixelEmbedding, train_or_load_pixel_embedding
+from dyne_torchrl.embedding.reuse import load_embedding
 from dyne_torchrl.embedding.state import TrainedEmbedding, train_or_load_embedding
 
 __all__ = [
@@ -28,6 +31,7 @@ __all__ = [
     "TrainedEmbedding",
     "TrainedPixelEmbedding",
     "embedding_figures",
+    "load_embedding",
     "train_or_load_embedding",
     "train_or_load_pixel_embedding",
 ]

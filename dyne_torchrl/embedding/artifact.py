@@ -92,11 +92,11 @@ def cached_decoder(
     def build(path: Path) -> dict[str, Any]:
         data = windows()
         start = time.perf_counter()
-        with forked_rng(device):
+        with forked_rng(device):  # the geometry draws too: the caller's stream stays the same
             decoder, metrics = stages.train_decoder(config, encoder, data, device)
-        metrics["seconds"] = time.perf_counter() - start
-        save_stage(path, config, metrics, decoder=decoder)
-        write_geometry(path, measure(decoder))
+            metrics["seconds"] = time.perf_counter() - start
+            save_stage(path, config, metrics, decoder=decoder)
+            write_geometry(path, measure(decoder))
         return {"action_dim": decoder.action_dim, "embed_dim": decoder.embed_dim}
 
     def load(path: Path, manifest: dict[str, Any]):

@@ -47,6 +47,11 @@ LATENT_METRICS = ("auto", "whitened", "raw")
 #: the isometric loss.
 ACTION_BOUND = 1.0
 
+#: Settings renamed so that both embeddings spell a setting alike, old name -> new one. The Hydra
+#: schema keeps each old name only to refuse it with a pointer to the new one; a cache key keeps
+#: the name it had, so that artifacts made before the rename are still found.
+RENAMED_SETTINGS = {"epochs": "encoder_epochs"}
+
 #: The settings of the action decoder stage (SPEC §3), in its cache key.
 DECODER_SETTINGS = (
     "hidden",
@@ -250,7 +255,7 @@ class PixelEmbeddingConfig(ActionEmbeddingSettings):
         stride, warmup_steps: the pixel dataset (see
             :func:`~dyne_torchrl.data.pixel_windows.make_pixel_window_dataset`).
         image_size, frame_stack: the observation (``conf/obs/pixels.yaml``).
-        epochs: SA-DynE training length.
+        encoder_epochs: SA-DynE training length (e_s, e_a and the frame predictor).
         state_kl, action_kl: KL weights; ``kl_period``, ``kl_constant_after``: their sawtooth.
         state_embed_dim, predicted_frames: the networks (with ``hidden`` and ``layers``).
         render_windows: rows of the reconstruction PNGs (not part of any cache key).
@@ -261,7 +266,7 @@ class PixelEmbeddingConfig(ActionEmbeddingSettings):
     warmup_steps: int = 0
     image_size: int = 64
     frame_stack: int = 4
-    epochs: int = 200
+    encoder_epochs: int = 200
     state_kl: float = 5e-7
     action_kl: float = 5e-7
     kl_period: int = 100
@@ -309,7 +314,6 @@ class PixelEmbeddingConfig(ActionEmbeddingSettings):
         """What determines e_s, e_a and the frame predictor."""
         names = (
             "frame_stack",
-            "epochs",
             "windows_per_epoch",
             "batch_size",
             "lr",
@@ -322,11 +326,14 @@ class PixelEmbeddingConfig(ActionEmbeddingSettings):
             "layers",
             "predicted_frames",
         )
+        model = {name: getattr(self, name) for name in names}
+        # The setting's name before it was renamed: the models cached since keep their keys.
+        model["epochs"] = self.encoder_epochs
         return {
             "format": FORMAT_VERSION,
             "data": self.data_key(),
             "seed": self.seed,
-            "model": {name: getattr(self, name) for name in names},
+            "model": model,
             "iso": self.iso_key("encoder"),
         }
 
@@ -345,6 +352,9 @@ def hydra_settings(cfg: DictConfig) -> dict[str, Any]:
     episode length and the seed, and the ``iso`` group (None when it regularizes nothing)."""
     embedding = OmegaConf.to_container(cfg.embedding, resolve=True)
     embedding.pop("name", None)  # the group's option, not a setting
+    for old, new in RENAMED_SETTINGS.items():
+        if embedding.pop(old, None) is not None:
+            raise ValueError(f"embedding.{old} was renamed: use embedding.{new}")
     iso = OmegaConf.to_container(cfg.iso, resolve=True) if "iso" in cfg else None
     return {
         "task": cfg.env.name,

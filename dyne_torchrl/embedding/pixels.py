@@ -16,6 +16,8 @@ stack, the target frames at t+k, the predicted frames), by default into the arti
 from __future__ import annotations
 
 import functools
+import hashlib
+import io
 import logging
 import os
 import time
@@ -80,21 +82,44 @@ def make_model(config: PixelEmbeddingConfig, action_dim: int) -> StateActionDynE
 
 
 def save_progress(file: Path, model, optimizer, history: list[dict[str, float]]) -> None:
-    """SA-DynE's training after an epoch (networks, optimizer, RNG, epoch history), atomically."""
+    """SA-DynE's training after an epoch (networks, optimizer, RNG, epoch history), atomically.
+
+    The file holds the serialized state (as raw bytes, a uint8 tensor) and its SHA-256, so that
+    one write carries both and a resume verifies the bytes before it reads them
+    (:func:`load_progress`).
+    """
     state = {"model": model.state_dict(), "optimizer": optimizer.state_dict()}
-    atomic_save({**state, "history": history, **rng_state()}, file)
+    buffer = io.BytesIO()
+    torch.save({**state, "history": history, **rng_state()}, buffer)
+    payload = torch.frombuffer(buffer.getbuffer(), dtype=torch.uint8)
+    atomic_save({"sha256": hashlib.sha256(payload.numpy()).hexdigest(), "state": payload}, file)
 
 
 def load_progress(file: Path, model, optimizer) -> list[dict[str, float]]:
     """Restore :func:`save_progress`'s training into ``model`` and ``optimizer``; the history."""
+    fix = f"Delete it to train from the first epoch: rm '{file}'"
     try:
         state = torch.load(file, map_location="cpu", weights_only=True)
+    except Exception as err:
+        raise ArtifactError(
+            f"The SA-DynE training progress {file} is unreadable ({err!r}). {fix}"
+        ) from err
+    if "sha256" in state:
+        payload = state["state"].numpy()
+        if hashlib.sha256(payload).hexdigest() != state["sha256"]:
+            raise ArtifactError(
+                f"The SA-DynE training progress {file} is corrupt: its bytes do not match the "
+                f"SHA-256 recorded when it was saved. {fix}"
+            )
+        state = torch.load(io.BytesIO(payload), map_location="cpu", weights_only=True)
+    else:  # saved before progress files carried their checksum
+        logger.warning("%s predates checksums: it cannot be verified", file)
+    try:
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
     except Exception as err:
         raise ArtifactError(
-            f"The SA-DynE training progress {file} is unreadable or does not fit these "
-            f"settings ({err!r}). Delete it to train from the first epoch: rm '{file}'"
+            f"The SA-DynE training progress {file} does not fit these settings ({err!r}). {fix}"
         ) from err
     restore_rng(state)
     return list(state["history"])
@@ -169,7 +194,7 @@ def train_state_action_dyne(
     shown = ("loss_reconstruction", "windows_per_second")
     fit(
         stage,
-        config.epochs,
+        config.encoder_epochs,
         steps,
         "SA-DynE",
         first_epoch=first_epoch,

@@ -67,7 +67,8 @@ def train_or_load_embedding(
     """The embedding of ``config``: read from ``cache_dir`` if it was made before, else trained.
 
     The dataset is generated (or read from the cache) only when a stage must be trained. A
-    cached stage that is corrupt, or whose manifest does not match ``config``, raises
+    cached stage whose files differ from the checksums recorded when it was built (checked
+    before it is loaded), or whose manifest does not match ``config``, raises
     :class:`~dyne_torchrl.artifacts.ArtifactError` rather than being silently used or replaced.
     """
     device = torch.device(device)
@@ -76,11 +77,11 @@ def train_or_load_embedding(
     def build_encoder(path: Path) -> dict[str, Any]:
         windows = data()
         start = time.perf_counter()
-        with forked_rng(device):
+        with forked_rng(device):  # the geometry draws too: the caller's stream stays the same
             encoder, predictor, metrics = stages.train_encoder(config, windows, device)
-        metrics["seconds"] = time.perf_counter() - start
-        save_stage(path, config, metrics, encoder=encoder, predictor=predictor)
-        write_geometry(path, measure_encoder(encoder))
+            metrics["seconds"] = time.perf_counter() - start
+            save_stage(path, config, metrics, encoder=encoder, predictor=predictor)
+            write_geometry(path, measure_encoder(encoder))
         return {
             "action_dim": encoder.action_dim,
             "embed_dim": encoder.embed_dim,

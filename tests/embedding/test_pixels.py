@@ -1,9 +1,14 @@
+import subprocess
+import sys
 from pathlib import Path
 
+import pytest
 import torch
 from hydra import compose, initialize_config_dir
 from PIL import Image
 
+from dyne_torchrl.artifacts import ArtifactError, config_hash
+from dyne_torchrl.checkpoint import rng_state
 from dyne_torchrl.data.pixel_windows import make_pixel_window_dataset
 from dyne_torchrl.embedding import pixels, stages
 from dyne_torchrl.embedding.pixels import (
@@ -20,7 +25,7 @@ TINY = PixelEmbeddingConfig(
     data_envs=2,
     episode_steps=12,
     image_size=32,
-    epochs=1,
+    encoder_epochs=1,
     windows_per_epoch=48,
     batch_size=4,
     state_embed_dim=8,
@@ -32,9 +37,12 @@ TINY = PixelEmbeddingConfig(
 )
 
 
-def _dataset():
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _dataset(cache_dir=None):
     return make_pixel_window_dataset(
-        TINY.task, size=6, num_envs=2, episode_steps=12, image_size=32, seed=0
+        TINY.task, size=6, num_envs=2, episode_steps=12, image_size=32, seed=0, cache_dir=cache_dir
     )
 
 
@@ -87,8 +95,7 @@ def test_artifacts_are_built_once_and_reloaded(tmp_path, monkeypatch):
 
 
 def test_the_pixels_config_group_holds_the_defaults():
-    conf = Path(__file__).resolve().parents[2] / "conf"
-    with initialize_config_dir(config_dir=str(conf), version_base=None):
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base=None):
         cfg = compose("config", overrides=["embedding=pixels", "obs=pixels", "env=reacher_turn"])
     config = PixelEmbeddingConfig.from_hydra(cfg)
     assert config == PixelEmbeddingConfig(task="reacher_turn")
@@ -97,20 +104,17 @@ def test_the_pixels_config_group_holds_the_defaults():
 
 def test_a_killed_training_resumes_after_its_last_epoch(tmp_path):
     """Progress is saved every epoch; a training stopped after epoch 2 of 3 continues with
-    epoch 3 (the earlier history and weights kept), and a corrupt progress file is reported."""
+    epoch 3 (the earlier history and weights kept), and a corrupt progress file (one flipped
+    bit) is reported before it is used."""
     import dataclasses
-
-    import pytest
-
-    from dyne_torchrl.artifacts import ArtifactError
 
     data, device = _dataset(), torch.device("cpu")
     progress = tmp_path / "progress.pt"
-    two = dataclasses.replace(TINY, epochs=2)
+    two = dataclasses.replace(TINY, encoder_epochs=2)
     model_two, history_two = train_state_action_dyne(two, data, device, progress_file=progress)
-    assert progress.exists() and len(torch.load(progress, weights_only=True)["history"]) == 2
+    assert set(torch.load(progress, weights_only=True)) == {"sha256", "state"}
 
-    three = dataclasses.replace(TINY, epochs=3)
+    three = dataclasses.replace(TINY, encoder_epochs=3)
     model, history = train_state_action_dyne(three, data, device, progress_file=progress)
     assert [entry["epoch"] for entry in history] == [1, 2, 3]
     assert history[:2] == history_two  # epochs 1-2 were not trained again
@@ -120,12 +124,66 @@ def test_a_killed_training_resumes_after_its_last_epoch(tmp_path):
         if value.is_floating_point()
     )  # epoch 3 trained from epoch 2's weights
 
+    saved = bytearray(progress.read_bytes())
+    saved[len(saved) // 2] ^= 1  # one bit, inside the stored state
+    progress.write_bytes(saved)
+    with pytest.raises(ArtifactError, match="corrupt") as error:
+        train_state_action_dyne(three, data, device, progress_file=progress)
+    assert f"rm '{progress}'" in str(error.value)
     progress.write_bytes(b"not a checkpoint")
     with pytest.raises(ArtifactError, match="Delete it to train from the first epoch"):
         train_state_action_dyne(three, data, device, progress_file=progress)
+    # A file saved before progress files carried their checksum is still resumed from.
+    optimizer = torch.optim.Adam(model_two.parameters())
+    state = {"model": model_two.state_dict(), "optimizer": optimizer.state_dict()}
+    torch.save({**state, "history": history_two, **rng_state()}, progress)
+    assert pixels.load_progress(progress, model_two, optimizer) == history_two
 
 
 def test_the_cached_embedding_leaves_no_progress_file(tmp_path):
     embedding = train_or_load_pixel_embedding(TINY, tmp_path)
     assert not list(tmp_path.glob("*.progress.pt*"))
     assert embedding.model_dir.exists()
+
+
+def test_a_flipped_byte_in_the_cached_frames_is_refused(tmp_path):
+    frames = _dataset(tmp_path).path / "data" / "frames.memmap"
+    data = bytearray(frames.read_bytes())
+    data[len(data) // 2] ^= 0x01
+    frames.write_bytes(data)
+    with pytest.raises(ArtifactError, match="corrupt") as error:
+        _dataset(tmp_path)
+    assert f"{frames} does not match its recorded SHA-256" in str(error.value)
+    assert f"rm -r '{frames.parents[1]}'" in str(error.value)
+
+
+def test_encoder_epochs_keeps_the_cache_keys_of_epochs():
+    """The pixel embedding's training length is ``encoder_epochs``, as the state embedding's; the
+    cache keys are those of the artifacts made when it was ``epochs`` (digests taken then)."""
+    default = PixelEmbeddingConfig(task="reacher_vertical")
+    assert config_hash(default.model_key()) == "9f90989490ef4687"
+    assert config_hash(default.decoder_key()) == "25b31244f5a3f4aa"
+    iso = {"kind": "iso", "target": "both", "decoder_coeff": 1e-4, "encoder_coeff": 1e-3}
+    short = PixelEmbeddingConfig(
+        task="reacher_turn", encoder_epochs=3, iso={**iso, "sampling": "data"}
+    )
+    assert config_hash(short.model_key()) == "4e5f1f799560045c"
+    assert config_hash(short.decoder_key()) == "977c2f474e71acf1"
+
+
+def test_the_old_spelling_epochs_is_refused_with_the_new_name(tmp_path):
+    run_dir = tmp_path / "run"
+    overrides = ["obs=pixels", "embedding.epochs=3", f"cache_dir={tmp_path}"]
+    result = subprocess.run(
+        [sys.executable, "sota_scripts/train_embedding.py", *overrides, f"hydra.run.dir={run_dir}"],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+    )
+    assert result.returncode == 2, result.stderr[-3000:]
+    assert "embedding.epochs" in result.stderr and "embedding.encoder_epochs" in result.stderr
+    assert not run_dir.exists()
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base=None):
+        cfg = compose("train_embedding", overrides=overrides[:2])
+    with pytest.raises(ValueError, match=r"use embedding\.encoder_epochs"):
+        PixelEmbeddingConfig.from_hydra(cfg)

@@ -8,6 +8,7 @@ import pytest
 import torch
 from hydra import compose, initialize_config_dir
 from tensordict import TensorDict
+from tiny_settings import TINY_EMBEDDING
 
 from dyne_torchrl.artifacts import ArtifactError
 from dyne_torchrl.data.windows import delta_code, generate_windows, make_window_dataset
@@ -144,6 +145,40 @@ def test_corrupt_or_mismatched_artifacts_raise(cache):
     assert str(fresh.encoder_dir) in str(error.value)
 
 
+def _flip_a_byte(file: Path) -> None:
+    data = bytearray(file.read_bytes())
+    data[len(data) // 2] ^= 0x01
+    file.write_bytes(data)
+
+
+def test_one_flipped_byte_is_refused_before_use(tmp_path):
+    """One bit changed in the cached decoder.pt (a file torch still loads, with another weight)
+    or in the window dataset is refused before it is read, naming the file and the fix."""
+    config = replace(
+        TINY, dataset_size=500, encoder_epochs=1, windows_per_epoch=256, stats_batches=2, **BRIEF
+    )
+    embedding = train_or_load_embedding(config, tmp_path)
+    weights = embedding.decoder_dir / "decoder.pt"
+    _flip_a_byte(weights)
+    torch.load(weights, weights_only=True)  # still loads: only the checksum can tell
+    with pytest.raises(ArtifactError, match="corrupt") as error:
+        train_or_load_embedding(config, tmp_path)
+    message = str(error.value)
+    assert f"{weights} does not match its recorded SHA-256" in message
+    assert f"rm -r '{embedding.decoder_dir}'" in message
+    _flip_a_byte(weights)  # back as it was
+    train_or_load_embedding(config, tmp_path)
+
+    data = config.dataset(tmp_path)
+    states = data.path / "data" / "windows" / "state.memmap"
+    del data  # the memory map
+    _flip_a_byte(states)
+    with pytest.raises(ArtifactError, match="corrupt") as error:
+        config.dataset(tmp_path)
+    assert f"{states} does not match its recorded SHA-256" in str(error.value)
+    assert f"rm -r '{states.parents[2]}'" in str(error.value)
+
+
 def _compose(*overrides):
     with initialize_config_dir(str(REPO / "conf"), version_base=None):
         return compose("train_embedding", overrides=list(overrides))
@@ -200,13 +235,7 @@ def test_cache_keys_hold_only_the_iso_settings_of_their_stage():
 def test_hydra_script_smoke(tmp_path):
     overrides = [
         f"cache_dir={tmp_path}",
-        "embedding.dataset_size=500",
-        "embedding.data_envs=20",
-        "embedding.encoder_epochs=1",
-        "embedding.windows_per_epoch=256",
-        "embedding.decoder_epochs=1",
-        "embedding.decoder_steps_per_epoch=5",
-        "embedding.stats_batches=2",
+        *TINY_EMBEDDING,
         f"hydra.run.dir={tmp_path / 'run'}",
     ]
     script = REPO / "sota_scripts" / "train_embedding.py"

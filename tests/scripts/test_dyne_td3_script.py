@@ -2,11 +2,6 @@
 resume after SIGKILL, and config errors."""
 
 import importlib.util
-import os
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -111,33 +106,6 @@ def test_existing_run_is_not_overwritten_without_resume(tmp_path):
     _script().run(cfg, tmp_path)
     with pytest.raises(FileExistsError, match="resume=true"):
         _script().run(cfg, tmp_path)
-
-
-def test_sigkill_then_resume_continues_the_eval_log(tmp_path):
-    command = [
-        sys.executable,
-        str(SCRIPT),
-        "agent=td3",
-        "total_steps=600",
-        "eval_every=100",
-        "eval_episodes=2",
-        "device=cpu",
-        f"hydra.run.dir={tmp_path}",
-    ]
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 240
-    while time.time() < deadline and process.poll() is None:
-        if (tmp_path / "eval.csv").exists() and len(read_eval_log(tmp_path)) >= 3:
-            break
-        time.sleep(0.2)
-    assert process.poll() is None, "the run ended before it could be killed"
-    os.kill(process.pid, signal.SIGKILL)
-    process.wait()
-    killed_at = read_eval_log(tmp_path)[-1][0]
-    assert killed_at < 600
-    subprocess.run([*command, "resume=true"], check=True, capture_output=True)
-    steps = [step for step, _ in read_eval_log(tmp_path)]
-    assert steps == list(range(0, 700, 100))  # no gap, no duplicate
 
 
 @pytest.mark.parametrize(

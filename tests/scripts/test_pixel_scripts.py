@@ -27,7 +27,7 @@ TINY_PIXELS = [
     "embedding=pixels",
     "embedding.dataset_size=50",
     "embedding.data_envs=2",
-    "embedding.epochs=1",
+    "embedding.encoder_epochs=1",
     "embedding.windows_per_epoch=32",
     "embedding.batch_size=8",
     "embedding.hidden=32",
@@ -134,7 +134,10 @@ def test_tiny_pixel_runs(agent, extra, tmp_path, cache_dir, monkeypatch):
     assert all(math.isfinite(value) and -400 < value < 0 for _, value in history)
     assert np.mean([value for _, value in history]) == pytest.approx(final)  # the score
     if "video=true" in extra:  # the video env observes through the encoder too
-        assert (tmp_path / "run" / "final.mp4").stat().st_size > 10_000
+        import imageio.v3 as iio
+
+        video = iio.imread(tmp_path / "run" / "final.mp4")  # one 100-step episode, rendered
+        assert video.shape[1:] == (256, 256, 3) and len(video) >= 99 and video.std() > 10
     renders = sorted((tmp_path / "run" / "renders").glob("recon_epoch*.png"))
     if agent == "pixel_td3":
         assert not renders  # no embedding
