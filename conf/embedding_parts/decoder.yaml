@@ -7,3 +7,4 @@ decoder_epochs: 10
 decoder_steps_per_epoch: 1000
 eta: 1e-4                   # norm weight
 norm: reference             # reference: sum of per-step L2 norms; squared: eq. 3's E||d(w)||^2
+decoder_seed: null           # an integer redraws d_a alone (init, batches): the nu = 0 null

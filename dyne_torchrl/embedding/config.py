@@ -19,6 +19,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
+import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from dyne_torchrl.data.pixel_windows import (
@@ -86,6 +87,12 @@ class ActionEmbeddingSettings:
         decoder_epochs, decoder_steps_per_epoch: decoder training length.
         eta: norm weight of eq. 3; ``norm``: ``"reference"`` or ``"squared"`` (DecoderLoss).
         stats_batches: batches encoded for the latent statistics.
+        decoder_seed: None (the default) trains d_a from ``seed`` like every other stage; an
+            integer redraws d_a alone, its initialization and its minibatch order (from the
+            pair ``(seed, decoder_seed)``), while the dataset, the encoder and the latent
+            statistics stay ``seed``'s: the ν = 0 draws that a variant's effect is measured
+            against (what decoder noise alone does to a run). Part of the decoder's cache key
+            only when set, so the keys of earlier artifacts hold.
         iso: the ``iso`` config group as a dict (``kind``, ``target``, ``decoder_coeff``,
             ``encoder_coeff``, ``sampling``, ...), or None when ``iso.kind`` is null.
     """
@@ -107,6 +114,7 @@ class ActionEmbeddingSettings:
     eta: float = 1e-4
     norm: str = "reference"
     stats_batches: int = 1000
+    decoder_seed: int | None = None
     iso: Mapping[str, Any] | None = None
 
     def __post_init__(self) -> None:
@@ -179,7 +187,18 @@ class ActionEmbeddingSettings:
         return key
 
     def decoder_settings_key(self) -> dict[str, Any]:
-        return {name: getattr(self, name) for name in DECODER_SETTINGS}
+        key = {name: getattr(self, name) for name in DECODER_SETTINGS}
+        if self.decoder_seed is not None:  # absent by default: the earlier keys hold
+            key["decoder_seed"] = self.decoder_seed
+        return key
+
+    def decoder_draw_seed(self) -> int:
+        """The seed of d_a's initialization and minibatches: ``seed``, or for a redraw
+        (``decoder_seed`` set) one derived from ``(seed, decoder_seed)``, so that no redraw of
+        one seed repeats the default draw of another."""
+        if self.decoder_seed is None:
+            return self.seed
+        return int(np.random.SeedSequence([self.seed, self.decoder_seed]).generate_state(1)[0])
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -138,6 +138,8 @@ def decoder_stage(
         layers=config.dec_layers,
     ).to(device)
     decoder.set_latent_stats(*latent_statistics(encoder_mean, sampler.sample, config.stats_batches))
+    if config.decoder_seed is not None:  # a redraw: its own batches, the seed's statistics
+        sampler = WindowBatches(data.windows, config.batch_size, config.decoder_draw_seed(), device)
     # The isometric loss runs first: its Jacobian pass computes d_a(w) anyway, and the
     # reconstruction reuses it (the batch holds only latents, so nothing is overwritten).
     iso_losses = isometric_losses(
@@ -167,7 +169,7 @@ def train_decoder(
     device: torch.device,
 ) -> tuple[ActionDecoder, dict[str, float]]:
     """Trains d_a with eq. 3 (and eq. 10 when iso targets the decoder); e_a is frozen."""
-    torch.manual_seed(config.seed)
+    torch.manual_seed(config.decoder_draw_seed())
     decoder, stage = decoder_stage(config, encoder, data, device)
     steps, fix = config.decoder_steps_per_epoch, "embedding.decoder_steps_per_epoch >= 1"
     metrics = fit(stage, config.decoder_epochs, steps, "decoder", steps_setting=fix)

@@ -10,11 +10,13 @@ from hydra import compose, initialize_config_dir
 from tensordict import TensorDict
 from tiny_settings import TINY_EMBEDDING
 
-from dyne_torchrl.artifacts import ArtifactError
+from dyne_torchrl.artifacts import ArtifactError, config_hash
 from dyne_torchrl.data.windows import delta_code, generate_windows, make_window_dataset
 from dyne_torchrl.embedding import EmbeddingConfig, stages, train_or_load_embedding
 
 REPO = Path(__file__).resolve().parents[2]
+
+ROOT = Path(__file__).resolve().parents[2]
 
 # A few seconds of training on 2,000 windows.
 TINY = EmbeddingConfig(
@@ -310,3 +312,28 @@ def test_latent_metric_is_one_for_both_maps_of_iso_enc():
         replace(TINY, iso={**ISO, "target": "both", "latent_metric": "whitened"})
     with pytest.raises(ValueError, match="latent_metric must be one of"):
         replace(TINY, iso={**ISO, "target": "decoder", "latent_metric": "cosine"})
+
+
+def test_a_decoder_seed_redraws_the_decoder_alone(cache, trained):
+    # The keys of the default decoders are those of the artifacts made before the setting
+    # existed (digests of the full-size defaults, computed at 91e22b9).
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
+        default = EmbeddingConfig.from_hydra(compose(config_name="config"))
+    assert config_hash(default.decoder_key()) == "3b969a4865ae5a99"
+    first, second = (replace(TINY, **BRIEF, decoder_seed=n) for n in (1, 2))
+    plain = replace(TINY, **BRIEF)
+    keys = [c.decoder_key() for c in (plain, first, second)]
+    assert len({config_hash(key) for key in keys}) == 3  # three decoders...
+    assert plain.encoder_key() == first.encoder_key() == second.encoder_key()  # ...one encoder
+    runs = [train_or_load_embedding(c, cache) for c in (plain, first, second)]
+    assert len({run.encoder_dir for run in runs}) == 1
+    decoders = [run.decoder for run in runs]
+    # The latent box and whitening are the seed's (statistics of the same encoder and batches).
+    for name in ("latent_mean", "latent_std", "max_embedding"):
+        assert all(torch.equal(getattr(d, name), getattr(decoders[0], name)) for d in decoders)
+    weights = [torch.cat([p.flatten() for p in d.parameters()]) for d in decoders]
+    assert not torch.equal(weights[0], weights[1]) and not torch.equal(weights[1], weights[2])
+    # Derived from (seed, decoder_seed): no redraw repeats another seed's default draw.
+    assert first.decoder_draw_seed() not in (replace(TINY, seed=1).decoder_draw_seed(), 0, 1)
+    again = train_or_load_embedding(replace(TINY, **BRIEF, decoder_seed=1), cache)
+    assert again.decoder_dir == runs[1].decoder_dir  # cached under its own key
