@@ -41,13 +41,8 @@ from torch import nn
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 
-from dyne_torchrl.builders import (
-    make_agent,
-    make_optimizers,
-    make_replay_buffer,
-    make_rl_env,
-    make_update_step,
-)
+from dyne_torchrl.agents import make_agent
+from dyne_torchrl.builders import make_replay_buffer, make_rl_env
 from dyne_torchrl.data.windows import make_window_dataset
 from dyne_torchrl.embedding import EmbeddingConfig
 from dyne_torchrl.embedding.fit import fit_step
@@ -190,15 +185,13 @@ def ours(agent_name: str, *overrides: str):
         decoder.set_latent_stats(torch.zeros(ACT), torch.ones(ACT), 3.0)
         decoder = decoder.to(DEVICE)
     env = make_rl_env(cfg, decoder, device=DEVICE)
-    agent = make_agent(cfg, env, decoder)
-    agent.loss.to(DEVICE)
     buffer = make_replay_buffer(cfg, DEVICE)
+    agent = make_agent(cfg, env, buffer, DEVICE, decoder)
     buffer.extend(random_steps(BUFFER).select(*agent.stored_keys))
-    update, sample = make_update_step(cfg, agent, buffer, *make_optimizers(cfg, agent.loss))
     state = {"it": 0}
 
     def step():
-        update(sample(), state["it"])
+        agent.update(agent.sample(), state["it"])
         state["it"] += 1
 
     return step

@@ -1,41 +1,27 @@
-"""``make_*`` builders the scripts call (TorchRL sota style): one per part, each returning a real
-TorchRL object built from the Hydra config.
+"""The ``make_*`` builders of what every agent shares: embedding, envs, collector, replay, logger.
 
-The agent is ``cfg.agent.name``: ``td3`` (raw actions, Fujimoto et al.), ``dyne_td3`` (latent
-actions of a DynE decoder, eq. 4-5) or ``pixel_td3`` (TD3 with conv encoders on raw pixels). All
-share networks, noise, optimizers and schedule. ``dyne_sac`` (``sota_scripts/dyne_sac.py``) is
-TorchRL's SAC, unchanged, on the env with :class:`~dyne_torchrl.envs.ActionSequenceDecode`.
+TorchRL sota style: one builder per part, each returning a real TorchRL object built from the
+Hydra config. The agents themselves are built by :func:`dyne_torchrl.agents.make_agent`.
+
 From pixels (``obs=pixels``, SPEC §6), ``td3`` and ``dyne_td3`` observe through the frozen state
 encoder of the pixel embedding (``embedding=pixels``): S-DynE-TD3 and SA-DynE-TD3.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import os
-from collections.abc import Callable
 from pathlib import Path
 
 import torch
 from omegaconf import DictConfig, OmegaConf
-from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModule, TensorDictSequential
+from tensordict.nn import TensorDictModule
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import TransformedEnv
-from torchrl.modules import (
-    MLP,
-    AdditiveGaussianModule,
-    NormalParamExtractor,
-    ProbabilisticActor,
-    TanhNormal,
-    ValueOperator,
-)
-from torchrl.objectives import SACLoss, SoftUpdate, TD3Loss, ValueEstimators
 
-from dyne_torchrl.config import ConfigError, observation_problems, raise_problems
-from dyne_torchrl.data.plan_returns import STEPS_TO_NEXT_OBS, PlanReturns
+from dyne_torchrl.agents import LATENT_AGENTS
+from dyne_torchrl.config import LoggerSchema, choices, observation_problems, raise_problems
 from dyne_torchrl.embedding import (
     EmbeddingConfig,
     PixelEmbeddingConfig,
@@ -48,28 +34,10 @@ from dyne_torchrl.envs import (
     StateEncoderTransform,
     make_env,
 )
-from dyne_torchrl.envs.action_sequence import DISCOUNTED_REWARD, RAW_STEPS
-from dyne_torchrl.lean_update import (
-    LeanTD3Update,
-    ReplaySampler,
-    UnsupportedNetworkError,
-    require_cuda,
-    sampler_roles,
-)
-from dyne_torchrl.modules.agents import PixelEncoder, make_actor, make_critic
-from dyne_torchrl.modules.plan import PlanExecutor, plan_primer
+from dyne_torchrl.modules.plan import plan_primer
 from dyne_torchrl.modules.state_action import StateEncoder
-from dyne_torchrl.modules.warmup import UniformActor, Warmup
-from dyne_torchrl.objectives.dyne_td3 import DynETD3Loss
 
 log = logging.getLogger(__name__)
-
-AGENTS = ("td3", "dyne_td3", "pixel_td3")
-LOGGERS = ("csv", "wandb", "tensorboard")
-UPDATES = ("auto", "lean", "torchrl")  # agent.update
-LATENT_AGENTS = ("dyne_td3", "dyne_sac")  # act through a DynE decoder
-LATENT_KEY = "latent_action"
-PLAN_STEP_KEY = "plan_step"
 
 
 def resolve_device(name: str) -> torch.device:
@@ -84,15 +52,6 @@ def check_observation(cfg: DictConfig, agent: str | None = None) -> str:
     of :func:`~dyne_torchrl.config.observation_problems`; returns ``obs``."""
     raise_problems(observation_problems(cfg, agent))
     return cfg.obs.name
-
-
-def check_agent(cfg: DictConfig) -> str:
-    """Checks that ``agent``, ``obs`` and ``embedding`` fit; returns the agent's name."""
-    name = cfg.agent.name
-    if name not in AGENTS:
-        raise ConfigError(f"Unknown agent {name!r}. Valid agents: {', '.join(AGENTS)}.")
-    check_observation(cfg, name)
-    return name
 
 
 def make_embedding(cfg: DictConfig, agent: str, device: torch.device, run_dir: Path):
@@ -187,88 +146,12 @@ def make_latent_env(
     return env
 
 
-SAC_TARGETS = ("semi_mdp", "latent")
-
-
-def make_sac(cfg: DictConfig, env: TransformedEnv) -> tuple[SACLoss, ProbabilisticActor]:
-    """TorchRL's SAC (Haarnoja et al. 2018) on ``env``'s latent actions: a tanh-Gaussian actor
-    on the latent box, two Q networks, the entropy weight learnt towards ``-d``; TD(0) targets.
-
-    ``cfg.agent.target``: ``semi_mdp`` (default) bootstraps the exact k-step target
-    ``sum_j gamma^j r_j + gamma^n Q(s', a')`` from the transform's ``discounted_reward`` and
-    ``raw_steps``; ``latent`` treats latent steps as plain MDP steps, ``sum_j r_j +
-    gamma^k Q(s', a')``.
-    """
-    agent = cfg.agent
-    if agent.target not in SAC_TARGETS:
-        raise ValueError(
-            f"Unknown agent.target {agent.target!r}. Valid values: {', '.join(SAC_TARGETS)}."
-        )
-    spec = env.action_spec_unbatched  # SAC's target entropy is -d, not -(batch x d)
-    observation_dim = env.observation_spec["observation"].shape[-1]
-    latent_dim = spec.shape[-1]
-    hidden = list(agent.hidden)
-    actor_net = torch.nn.Sequential(
-        MLP(in_features=observation_dim, out_features=2 * latent_dim, num_cells=hidden),
-        NormalParamExtractor(),
-    )
-    actor = ProbabilisticActor(
-        TensorDictModule(actor_net, in_keys=["observation"], out_keys=["loc", "scale"]),
-        in_keys=["loc", "scale"],
-        spec=spec,
-        distribution_class=TanhNormal,
-        distribution_kwargs={"low": spec.space.low, "high": spec.space.high},
-        return_log_prob=False,
-    )
-    qvalue = ValueOperator(
-        MLP(in_features=observation_dim + latent_dim, out_features=1, num_cells=hidden),
-        in_keys=["observation", "action"],
-    )
-    loss = SACLoss(
-        actor,
-        qvalue,
-        num_qvalue_nets=2,
-        loss_function="l2",
-        alpha_init=agent.alpha_init,
-        action_spec=spec,
-        delay_qvalue=True,
-    )
-    k = env.transform[-1].k
-    if agent.target == "semi_mdp":
-        loss.make_value_estimator(ValueEstimators.TD0, gamma=agent.gamma)
-        loss.set_keys(reward=DISCOUNTED_REWARD)
-        loss.value_estimator.set_keys(steps_to_next_obs=("next", RAW_STEPS))
-    else:
-        loss.make_value_estimator(ValueEstimators.TD0, gamma=agent.gamma**k)
-    return loss, actor
-
-
-@dataclasses.dataclass
-class Agent:
-    """What the training loop needs of an agent."""
-
-    loss: TD3Loss
-    exploration_policy: torch.nn.Module  # collects data (noisy)
-    policy: torch.nn.Module  # the same, greedy under ExplorationType.DETERMINISTIC
-    target_updater: SoftUpdate
-    plan_returns: PlanReturns | None  # DynE-TD3 only: the data side of eq. 4
-    stored_keys: tuple  # the entries the replay buffer keeps
-
-    def transitions(self, batch: TensorDictBase) -> TensorDictBase | None:
-        """The replay entries of a collected batch: raw steps (TD3), or DynE-TD3's plan
-        remainders (eq. 4's data side; ``None`` until a plan has ended), flattened."""
-        stored = batch if self.plan_returns is None else self.plan_returns(batch)
-        return None if stored is None else stored.reshape(-1).select(*self.stored_keys)
-
-    def act_randomly(self, random: bool) -> None:
-        """Collect the next batch with uniform actions (``agent.init_random_steps``) or not."""
-        if isinstance(self.exploration_policy, Warmup):
-            self.exploration_policy.random = random
-
-
-def make_collector(cfg: DictConfig, env: TransformedEnv, policy, device: torch.device) -> Collector:
-    """TorchRL's collector of batches of ``cfg.agent.frames_per_batch`` raw steps on ``env``,
-    until the caller stops iterating.
+def make_collector(
+    cfg: DictConfig, env: TransformedEnv, policy, device: torch.device, init_random_frames: int = 0
+) -> Collector:
+    """TorchRL's collector of batches of ``cfg.agent.frames_per_batch`` steps of ``env`` (raw
+    steps, or DynE-SAC's latent ones), until the caller stops iterating; the first
+    ``init_random_frames`` with random actions of ``env``'s spec (DynE-SAC's warm-up).
 
     Unbounded on purpose: a collector that reaches its ``total_frames`` closes its env, and the
     training loop steps the same env with one collector per segment between checkpoints
@@ -279,6 +162,7 @@ def make_collector(cfg: DictConfig, env: TransformedEnv, policy, device: torch.d
         policy,
         frames_per_batch=cfg.agent.frames_per_batch,
         total_frames=-1,
+        init_random_frames=init_random_frames,
         device=device,
         # Our policies keep no per-episode state that InitTracker would reset (the plan
         # executor carries its own): nothing to append to the env.
@@ -286,237 +170,11 @@ def make_collector(cfg: DictConfig, env: TransformedEnv, policy, device: torch.d
     )
 
 
-def _pixel_encoder(cfg: DictConfig, env: TransformedEnv) -> PixelEncoder | None:
-    """A new conv encoder of ``env``'s pixels for ``pixel_td3``; None for the other agents."""
-    if cfg.agent.name != "pixel_td3":
-        return None
-    channels, _, size = env.observation_spec["pixels"].shape[-3:]
-    return PixelEncoder(channels // 3, size, cfg.agent.features, cfg.agent.encoder_hidden)
-
-
-def make_agent(cfg: DictConfig, env: TransformedEnv, decoder=None) -> Agent:
-    """The agent of ``cfg.agent.name``: :func:`make_td3_agent` (``td3``, ``pixel_td3``) or
-    :func:`make_dyne_td3_agent` (``dyne_td3``, on ``decoder``'s latent actions)."""
-    if check_agent(cfg) == "dyne_td3":
-        return make_dyne_td3_agent(cfg, env, decoder)
-    return make_td3_agent(cfg, env)
-
-
-def _td3_settings(agent_cfg: DictConfig) -> dict:
-    """The TD3 loss settings both agents share: target smoothing and the critic's distance."""
-    names = ("policy_noise", "noise_clip", "loss_function")
-    return {name: agent_cfg[name] for name in names}
-
-
-def _next_keys(obs_key: str) -> list[tuple[str, str]]:
-    return [("next", k) for k in (obs_key, "reward", "done", "terminated")]
-
-
-def _finish(
-    cfg: DictConfig, loss, *, exploration, policy, random_policy, plan_returns, stored
-) -> Agent:
-    """The :class:`Agent`, with the uniform warm-up of ``agent.init_random_steps`` when set."""
-    if cfg.agent.init_random_steps:
-        exploration = Warmup(exploration, random_policy)  # dyne_td3.py sets .random
-    target_updater = SoftUpdate(loss, tau=cfg.agent.tau)
-    return Agent(loss, exploration, policy, target_updater, plan_returns, stored)
-
-
-def make_td3_agent(cfg: DictConfig, env: TransformedEnv) -> Agent:
-    """TD3 on raw actions (Fujimoto et al.; SPEC §5), from states or, as ``pixel_td3``, pixels.
-
-    ``pixel_td3`` is TD3 whose actor and twin critics each see the uint8 pixels through a conv
-    encoder of their own (:class:`~dyne_torchrl.modules.agents.PixelEncoder`), trained end to
-    end by their own loss. Separate encoders, rather than SAC-AE/DrQ's critic encoder shared
-    (detached) with the actor, because TorchRL's ``TD3Loss`` shares parameters the other way
-    round (parameters of the actor that the critic also uses enter the critic detached, so the
-    critic loss would never train a shared encoder): separate ones keep ``TD3Loss``, the
-    optimizers, the target update and the update step as they are, for about three times the
-    convolutions of a shared encoder. ``TD3Loss`` draws the two critics' encoders independently.
-    """
-    agent_cfg = cfg.agent
-    if agent_cfg.name not in ("td3", "pixel_td3"):
-        raise ValueError(f"make_td3_agent builds td3 and pixel_td3, not {agent_cfg.name!r}.")
-    pixels = agent_cfg.name == "pixel_td3"
-    obs_key = "pixels" if pixels else "observation"
-    obs_dim = agent_cfg.features if pixels else env.observation_spec[obs_key].shape[-1]
-    hidden = tuple(agent_cfg.hidden)
-    action_spec = env.action_spec_unbatched
-    action_dim = action_spec.shape[-1]
-    actor = make_actor(
-        obs_dim, action_dim, 1.0, obs_key, hidden=hidden, encoder=_pixel_encoder(cfg, env)
-    )
-    critic = make_critic(
-        obs_dim, action_dim, obs_key, hidden=hidden, encoder=_pixel_encoder(cfg, env)
-    )
-    loss = TD3Loss(actor, critic, action_spec=action_spec, **_td3_settings(agent_cfg))
-    loss.make_value_estimator(ValueEstimators.TD0, gamma=agent_cfg.gamma)
-    sigma = agent_cfg.exploration_noise
-    noise = AdditiveGaussianModule(
-        action_spec, sigma_init=sigma, sigma_end=sigma, annealing_num_steps=1
-    )
-    exploration = TensorDictSequential(actor, noise)
-    random_policy = UniformActor(action_dim, 1.0, obs_key, "action")
-    stored = (obs_key, "action", *_next_keys(obs_key))
-    return _finish(
-        cfg,
-        loss,
-        exploration=exploration,
-        policy=actor,
-        random_policy=random_policy,
-        plan_returns=None,
-        stored=stored,
-    )
-
-
-def make_dyne_td3_agent(cfg: DictConfig, env: TransformedEnv, decoder) -> Agent:
-    """DynE-TD3 (eq. 4-5, SPEC §5): TD3 on the whitened latent actions of ``decoder``, acting
-    through k-step open-loop plans (:class:`~dyne_torchrl.modules.plan.PlanExecutor`) and
-    learning from plan remainders (:class:`~dyne_torchrl.data.plan_returns.PlanReturns`)."""
-    if decoder is None:
-        raise ValueError("agent=dyne_td3 needs a trained action decoder.")
-    agent_cfg = cfg.agent
-    obs_dim, hidden = env.observation_spec["observation"].shape[-1], tuple(agent_cfg.hidden)
-    max_latent = float(decoder.max_embedding)
-    latent_dim = decoder.embed_dim
-    actor = make_actor(obs_dim, latent_dim, max_latent, action_key=LATENT_KEY, hidden=hidden)
-    critic = make_critic(
-        obs_dim, latent_dim, action_key=LATENT_KEY, plan_step_key=PLAN_STEP_KEY, hidden=hidden
-    )
-    loss = DynETD3Loss(
-        actor,
-        critic,
-        max_latent=max_latent,
-        k=decoder.k,
-        gamma=agent_cfg.gamma,
-        latent_key=LATENT_KEY,
-        plan_step_key=PLAN_STEP_KEY,
-        **_td3_settings(agent_cfg),
-    )
-    # Exploration noise is scaled to the latent box (the reference's 0.1 * max_e).
-    exploration = PlanExecutor(actor, decoder, agent_cfg.exploration_noise * max_latent, max_latent)
-    uniform = UniformActor(latent_dim, max_latent, "observation", LATENT_KEY)
-    random_policy = PlanExecutor(uniform, decoder, 0.0, max_latent)
-    plan_returns = PlanReturns(decoder.k, agent_cfg.gamma, plan_step_key=PLAN_STEP_KEY)
-    stored = (
-        "observation",
-        LATENT_KEY,
-        PLAN_STEP_KEY,
-        STEPS_TO_NEXT_OBS,
-        *_next_keys("observation"),
-    )
-    return _finish(
-        cfg,
-        loss,
-        exploration=exploration,
-        policy=exploration,  # the same executor, greedy under DETERMINISTIC exploration
-        random_policy=random_policy,
-        plan_returns=plan_returns,
-        stored=stored,
-    )
-
-
 def make_replay_buffer(cfg: DictConfig, device: torch.device) -> TensorDictReplayBuffer:
-    """Uniform replay over every stored raw step (SPEC §5: batch 100)."""
+    """Uniform replay over every stored step (SPEC §5: batch 100), at most ``total_steps`` of
+    them (every stored step is at least one raw step)."""
     storage = LazyTensorStorage(int(min(cfg.agent.buffer_size, cfg.total_steps)), device=device)
     return TensorDictReplayBuffer(storage=storage, batch_size=cfg.agent.batch_size)
-
-
-def make_optimizers(cfg: DictConfig, loss: TD3Loss):
-    """Adam for the critic and the actor (the reference's lr 1e-3 each).
-
-    The fused kernel does the same maths as the default one in one pass over all parameters.
-    With ``agent.cudagraphs`` the optimizers keep their step counts on the GPU
-    (``capturable``), so that a recorded CUDA graph can replay their steps.
-    """
-
-    def trainable(params):
-        return [p for p in params.values(True, True) if p.requires_grad]
-
-    critic_params = trainable(loss.qvalue_network_params)
-    capturable = bool(cfg.agent.get("cudagraphs", False))
-    if capturable:  # checked before Adam is built: capturable state must live on the GPU
-        require_cuda(critic_params[0].device)
-    options = {"fused": True, "capturable": capturable}
-    critic = torch.optim.Adam(critic_params, lr=cfg.agent.lr_critic, **options)
-    actor = torch.optim.Adam(trainable(loss.actor_network_params), lr=cfg.agent.lr_actor, **options)
-    return critic, actor
-
-
-def make_update(
-    loss: TD3Loss,
-    critic_optimizer: torch.optim.Optimizer,
-    actor_optimizer: torch.optim.Optimizer,
-    target_updater: SoftUpdate,
-    policy_delay: int = 2,
-) -> Callable[[TensorDictBase, int], dict[str, torch.Tensor]]:
-    """One TD3 / DynE-TD3 update: a critic step, and every ``policy_delay`` updates an actor step
-    (eq. 5) followed by the soft target update (the reference updates targets with the actor)."""
-
-    def update(batch: TensorDictBase, index: int) -> dict[str, torch.Tensor]:
-        critic_loss, _ = loss.value_loss(batch)
-        critic_optimizer.zero_grad(set_to_none=True)
-        critic_loss.backward()
-        critic_optimizer.step()
-        out = {"critic_loss": critic_loss.detach()}
-        if index % policy_delay == 0:
-            actor_loss, _ = loss.actor_loss(batch)
-            actor_optimizer.zero_grad(set_to_none=True)
-            actor_loss.backward()
-            actor_optimizer.step()
-            target_updater.step()
-            out["actor_loss"] = actor_loss.detach()
-        return out
-
-    return update
-
-
-def make_update_step(cfg: DictConfig, agent, replay_buffer, critic_optimizer, actor_optimizer):
-    """The update and the replay sampling the script runs, per ``cfg.agent.update``:
-
-    - ``lean``: :class:`~dyne_torchrl.lean_update.LeanTD3Update` on the loss's parameters and a
-      :class:`~dyne_torchrl.lean_update.ReplaySampler` (the same maths, about 1.8x faster here);
-      ``agent.compile`` and, on CUDA, ``agent.cudagraphs`` apply to it;
-    - ``torchrl``: ``TD3Loss.value_loss`` / ``actor_loss`` + ``SoftUpdate`` on
-      ``replay_buffer.sample()`` (:func:`make_update`), for networks the lean path does not know;
-    - ``auto``: ``lean`` when the agent's networks are the MLPs of ``modules.agents``.
-
-    Returns ``(update, sample)``: ``update(sample(), index)`` is one update.
-    """
-    agent_cfg = cfg.agent
-    mode = agent_cfg.get("update", "auto")
-    if mode not in UPDATES:
-        raise ValueError(f"Unknown agent.update {mode!r}. Valid values: {', '.join(UPDATES)}.")
-    fast = {"compile": bool(agent_cfg.get("compile", False))}
-    fast["cudagraphs"] = bool(agent_cfg.get("cudagraphs", False))
-    if mode != "torchrl":
-        try:
-            update = LeanTD3Update(
-                agent.loss,
-                critic_optimizer,
-                actor_optimizer,
-                tau=agent_cfg.tau,
-                policy_delay=agent_cfg.policy_delay,
-                gamma=agent_cfg.gamma,
-                **fast,
-            )
-        except UnsupportedNetworkError:
-            if mode == "lean":
-                raise
-            log.info("agent.update=auto: these networks take the TorchRL update (TD3Loss).")
-        else:
-            roles = sampler_roles(update, agent.stored_keys)
-            return update, ReplaySampler(replay_buffer, roles, agent_cfg.batch_size)
-    if any(fast.values()):
-        flags = " and ".join(f"agent.{name}" for name, on in fast.items() if on)
-        raise ValueError(
-            f"{flags} apply to the lean update only (agent.update=lean, or auto with the MLP "
-            "agents of dyne_torchrl.modules.agents); set them to false for this agent."
-        )
-    update = make_update(
-        agent.loss, critic_optimizer, actor_optimizer, agent.target_updater, agent_cfg.policy_delay
-    )
-    return update, replay_buffer.sample
 
 
 def run_group(cfg: DictConfig) -> str:
@@ -543,9 +201,9 @@ def make_logger(cfg: DictConfig, run_dir: Path, experiment: str, job_type: str =
     A wandb run carries ``group`` (:func:`run_group`: its seeds are one group on a dashboard),
     ``job_type``, tags (env, obs, agent, iso kind) and the full resolved config.
     """
-    backend = cfg.logger.backend
-    if backend not in LOGGERS:
-        raise ValueError(f"Unknown logger {backend!r}. Valid loggers: {', '.join(LOGGERS)}.")
+    backend, backends = cfg.logger.backend, choices(LoggerSchema, "backend")
+    if backend not in backends:
+        raise ValueError(f"Unknown logger {backend!r}. Valid loggers: {', '.join(backends)}.")
     log_dir = Path(run_dir) / "logs"
     if backend == "csv":
         from torchrl.record.loggers.csv import CSVLogger

@@ -68,6 +68,11 @@ def choice(default: Any, *choices: Any) -> Any:
     return field(default=default, metadata={"choices": choices})
 
 
+def choices(schema: type, name: str) -> tuple:
+    """The values the ``choice`` field ``name`` of ``schema`` takes."""
+    return next(item for item in fields(schema) if item.name == name).metadata["choices"]
+
+
 def number(
     default: Any = MISSING,
     *,
@@ -271,7 +276,7 @@ class ConfigSchema(EmbeddingJobSchema):
 
 @dataclass
 class SacAgentSchema:
-    """``dyne_sac.yaml``'s ``agent``: TorchRL's SAC on DynE latents (``builders.make_sac``)."""
+    """``dyne_sac.yaml``'s ``agent``: TorchRL's SAC on DynE latents (``agents.dyne_sac``)."""
 
     name: str = choice("dyne_sac", "dyne_sac")
     hidden: list[int] = field(default_factory=lambda: [256, 256], metadata={"above": 0})

@@ -14,8 +14,10 @@ per update, on a 2-core CPU (``benchmarks/bench_update.py``):
 - the soft target update is one ``_foreach_lerp_`` over all target tensors;
 - nothing synchronizes with the host: the losses come back as 0-d tensors.
 
-:class:`ReplaySampler` samples a TorchRL replay buffer's storage by index, copying only the
-entries the update reads.
+It runs the networks through their own functional forwards
+(:meth:`~dyne_torchrl.modules.agents.Actor.functional`,
+:meth:`~dyne_torchrl.modules.agents.Critic.twin_functional`) on the loss's tensors, and samples
+with :class:`~dyne_torchrl.data.replay.ReplaySampler` (:meth:`LeanTD3Update.replay_roles`).
 
 On CUDA, ``cudagraphs=True`` records the two update variants (critic only; critic, actor and
 targets) as CUDA graphs once and replays them (SPEC §8: a GPU update of these sizes is
@@ -27,17 +29,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import torch
-import torch.nn.functional as F
 from tensordict import NestedKey, TensorDictBase
-from tensordict.nn import TensorDictModule, TensorDictSequential
-from torch import nn
-from torchrl.data import TensorDictReplayBuffer
 from torchrl.objectives import TD3Loss
 
-from dyne_torchrl.modules.agents import Actor, Critic
+from dyne_torchrl.modules.agents import UnsupportedNetworkError, functional_network
 from dyne_torchrl.objectives.dyne_td3 import (
     STEPS_TO_NEXT_OBS,
-    PlanStart,
     actor_loss,
     critic_loss,
     plan_target,
@@ -45,78 +42,16 @@ from dyne_torchrl.objectives.dyne_td3 import (
     target_noise,
 )
 
-# Modules that only route tensors between TensorDict entries (no maths of their own).
-_PLUMBING = (TensorDictModule, TensorDictSequential, nn.ModuleList, PlanStart)
 
-Layers = list[tuple[torch.Tensor, torch.Tensor]]
-
-
-class UnsupportedNetworkError(TypeError):
-    """The loss's networks compute something the lean update does not."""
-
-
-def _find(network: nn.Module, kind: type) -> tuple[tuple[str, ...], nn.Module]:
-    """The ``kind`` module inside ``network`` and its key path, if it is all the network computes.
-
-    Only TensorDict plumbing may wrap it (and DynE-TD3's plan-start tag); anything else, with or
-    without parameters (a pixel encoder, an observation normalizer), is refused.
-    """
-    found = next(
-        ((name, m) for name, m in network.named_modules() if isinstance(m, kind)), (None, None)
-    )
-    inside = set() if found[1] is None else {id(m) for m in found[1].modules()}
-    for name, module in network.named_modules():
-        if id(module) not in inside and not isinstance(module, _PLUMBING):
-            raise UnsupportedNetworkError(
-                f"LeanTD3Update computes the {kind.__name__} of dyne_torchrl.modules.agents "
-                f"alone, but the network also holds a {type(module).__name__} ({name!r}). Use "
-                "agent.update=torchrl for such networks."
-            )
-    name, module = found
-    if module is None:
-        raise UnsupportedNetworkError(
-            f"LeanTD3Update needs the {kind.__name__} of dyne_torchrl.modules.agents inside "
-            f"{type(network).__name__}. Use agent.update=torchrl for other networks."
-        )
-    return (tuple(name.split(".")) if name else ()), module
-
-
-def _layers(params: TensorDictBase, prefix: tuple[str, ...], network) -> Layers:
-    """The (weight, bias) leaves of ``params`` for ``network``'s layers, which sits at ``prefix``
-    in the module ``params`` mirrors; the network names its own layers (``layer_names``)."""
+def _network(network, params: TensorDictBase, *copies: TensorDictBase):
+    """``network``'s Actor or Critic, and its layers in ``params`` and each of ``copies``."""
     try:
-        names = network.layer_names()
-    except TypeError as err:  # a layer the lean update does not compute
-        raise UnsupportedNetworkError(f"{err} Use agent.update=torchrl for such networks.") from err
-    return [tuple(params.get((*prefix, *name.split("."))) for name in pair) for pair in names]
-
-
-def _mlp(x: torch.Tensor, layers: Layers) -> torch.Tensor:
-    for index, (weight, bias) in enumerate(layers):
-        x = F.linear(x, weight, bias)
-        if index < len(layers) - 1:
-            x = torch.relu(x)
-    return x
-
-
-def _twin_mlp(x: torch.Tensor, layers: Layers) -> torch.Tensor:
-    """Both critics at once: ``x`` is ``[B, in]``, the weights are stacked ``[2, out, in]``;
-    returns ``[2, B, 1]``.
-
-    Activations are kept feature-major (``[2, features, B]``, i.e. ``h^T = W x^T``) so that the
-    weight gradients come out of the batched products in the weights' own ``[out, in]`` layout;
-    batch-major products would need a transposed copy of every weight gradient (12% slower).
-    """
-    weight, bias = layers[0]
-    twins, width = weight.shape[0], weight.shape[1]
-    # One product for both first layers: they read the same input.
-    h = torch.addmm(bias.flatten().unsqueeze(1), weight.flatten(0, 1), x.t())
-    h = torch.relu(h.view(twins, width, x.shape[0]))
-    for index, (weight, bias) in enumerate(layers[1:], start=1):
-        h = torch.baddbmm(bias.unsqueeze(-1), weight, h)
-        if index < len(layers) - 1:
-            h = torch.relu(h)
-    return h.transpose(1, 2)
+        prefix, core = functional_network(network)
+    except UnsupportedNetworkError as err:
+        raise UnsupportedNetworkError(
+            f"LeanTD3Update: {err} Use agent.update=torchrl for such networks."
+        ) from err
+    return core, *(core.layers(p.get(prefix) if prefix else p) for p in (params, *copies))
 
 
 def require_cuda(device: torch.device) -> None:
@@ -145,7 +80,7 @@ class LeanTD3Update:
         loss: a ``TD3Loss`` (or ``DynETD3Loss``) over :class:`~dyne_torchrl.modules.agents.Actor`
             and :class:`~dyne_torchrl.modules.agents.Critic` networks.
         critic_optimizer, actor_optimizer: optimizers over ``loss``'s critic and actor
-            parameters (``builders.make_optimizers``).
+            parameters (:func:`~dyne_torchrl.agents.td3.make_optimizers`).
         tau: soft target update rate.
         policy_delay: actor and target updates every this many critic updates.
         gamma: discount.
@@ -175,14 +110,12 @@ class LeanTD3Update:
         self.policy_noise, self.noise_clip = float(loss.policy_noise), float(loss.noise_clip)
         self.loss_function = loss.loss_function
 
-        actor_prefix, actor = _find(loss.actor_network, Actor)
-        critic_prefix, critic = _find(loss.qvalue_network, Critic)
-        self.actor = _layers(loss.actor_network_params, actor_prefix, actor)
-        self.actor_target = _layers(loss.target_actor_network_params, actor_prefix, actor)
-        self.actor_scale = loss.actor_network_params.get((*actor_prefix, "max_action"))
-        self.critic = _layers(loss.qvalue_network_params, critic_prefix, critic)
-        self.critic_target = _layers(loss.target_qvalue_network_params, critic_prefix, critic)
-        self.repeat, self.plan_step = critic.repeat, critic.plan_step
+        self.actor_module, self.actor, self.actor_target = _network(
+            loss.actor_network, loss.actor_network_params, loss.target_actor_network_params
+        )
+        self.critic_module, self.critic, self.critic_target = _network(
+            loss.qvalue_network, loss.qvalue_network_params, loss.target_qvalue_network_params
+        )
         critic_in = loss.qvalue_network.in_keys
         if loss.actor_network.in_keys[0] != critic_in[0]:
             raise UnsupportedNetworkError(
@@ -196,7 +129,7 @@ class LeanTD3Update:
             "next_observation": ("next", critic_in[0]),
             "terminated": ("next", loss.tensor_keys.terminated),
         }
-        if self.plan_step:
+        if self.critic_module.plan_step:
             self.keys["plan_step"] = critic_in[2]
         self._sources = [t for layers in (self.actor, self.critic) for pair in layers for t in pair]
         self._targets = [
@@ -214,51 +147,41 @@ class LeanTD3Update:
             self._static: dict[str, torch.Tensor] | None = None
 
     # -- the maths -------------------------------------------------------------------------
-    def critic_input(self, observation, action, plan_step=None) -> torch.Tensor:
-        """``[s, (a, i) repeated]``: the reference's critic input (see ``agents.Critic``)."""
-        part = [action, plan_step.to(action.dtype)] if self.plan_step else [action]
-        return torch.cat([observation, *(part * self.repeat)], dim=-1)  # one copy, no repeat
-
-    def policy(self, layers: Layers, observation: torch.Tensor) -> torch.Tensor:
-        return self.actor_scale * torch.tanh(_mlp(observation, layers))
+    def _plan_start(self, batch: dict[str, torch.Tensor]) -> torch.Tensor | None:
+        """``i = 0`` for every row (DynE-TD3's bootstrap and actor loss); None for TD3."""
+        return torch.zeros_like(batch["plan_step"]) if self.critic_module.plan_step else None
 
     def critic_loss(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         """Eq. 4 (``objectives.dyne_td3``): the twin critics regressed on the plan target."""
         action = batch["action"]
         # Drawn before the target policy runs, as TD3Loss does (same random stream).
         noise = target_noise(action, self.policy_noise, self.noise_clip)
-        plan_start = None
-        if self.plan_step:  # eq. 4 bootstraps with a fresh plan: i = 0
-            plan_start = torch.zeros_like(batch["plan_step"])
+        plan_start = self._plan_start(batch)  # eq. 4 bootstraps with a fresh plan
+        critic = self.critic_module.twin_functional
         with torch.no_grad():
             next_obs = batch["next_observation"]
             next_action = smoothed_target_action(
-                self.policy(self.actor_target, next_obs),
+                self.actor_module.functional(self.actor_target, next_obs),
                 noise,
                 self.loss.min_action,
                 self.loss.max_action,
             )
-            next_q = _twin_mlp(
-                self.critic_input(next_obs, next_action, plan_start), self.critic_target
-            ).amin(0)
+            next_q = critic(self.critic_target, next_obs, next_action, plan_start).amin(0)
             target = plan_target(
                 batch["reward"], next_q, batch["terminated"], self.gamma, batch.get("steps")
             )
-        q = _twin_mlp(
-            self.critic_input(batch["observation"], action, batch.get("plan_step")), self.critic
-        )
+        q = critic(self.critic, batch["observation"], action, batch.get("plan_step"))
         return critic_loss(q, target, self.loss_function)
 
     def actor_loss(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         """Eq. 5 (``objectives.dyne_td3``) on the first critic, with detached weights."""
         observation = batch["observation"]
-        plan_start = None
-        if self.plan_step:  # eq. 5 scores the first step of a plan
-            plan_start = torch.zeros_like(batch["plan_step"])
-        action = self.policy(self.actor, observation)
+        plan_start = self._plan_start(batch)  # eq. 5 scores the first step of a plan
+        action = self.actor_module.functional(self.actor, observation)
         # Q_1 on detached weights: the actor step needs no critic weight gradient.
         first_critic = [(weight[0].detach(), bias[0].detach()) for weight, bias in self.critic]
-        return actor_loss(_mlp(self.critic_input(observation, action, plan_start), first_critic))
+        q = self.critic_module.functional(first_critic, observation, action, plan_start)
+        return actor_loss(q)
 
     def tensors(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
         """The entries of a TensorDict batch the update reads, by their role."""
@@ -267,6 +190,14 @@ class LeanTD3Update:
         if steps is not None:
             out["steps"] = steps
         return out
+
+    def replay_roles(self, stored_keys: Sequence[NestedKey]) -> dict[str, NestedKey]:
+        """The entries :meth:`tensors` reads, for a :class:`~dyne_torchrl.data.replay.ReplaySampler`
+        of a buffer that stores ``stored_keys`` (``steps`` where it holds ``steps_to_next_obs``)."""
+        roles = dict(self.keys)
+        if STEPS_TO_NEXT_OBS in stored_keys:
+            roles["steps"] = STEPS_TO_NEXT_OBS
+        return roles
 
     # -- one update ------------------------------------------------------------------------
     def step(self, batch: dict[str, torch.Tensor], actor: bool) -> dict[str, torch.Tensor]:
@@ -343,47 +274,4 @@ class LeanTD3Update:
         return graph, out
 
 
-class ReplaySampler:
-    """Uniform samples of a TorchRL replay buffer, as a dict of the tensors an update reads.
-
-    The same distribution as the buffer's ``RandomSampler`` (``randint`` over the filled
-    length), indexing the storage's tensors directly instead of building a TensorDict of every
-    stored entry: about 25 us instead of 115 us per batch of 100 here.
-    """
-
-    def __init__(
-        self, buffer: TensorDictReplayBuffer, roles: dict[str, NestedKey], batch_size: int
-    ):
-        self.buffer, self.roles, self.batch_size = buffer, dict(roles), int(batch_size)
-        self._source = None
-        self._leaves: dict[str, torch.Tensor] = {}
-
-    def __call__(self) -> dict[str, torch.Tensor]:
-        storage = self.buffer.storage
-        # TorchRL has no public handle on the storage's TensorDict: `storage.get(slice(None))`
-        # builds a new view each call, which costs what this sampler saves. `_storage` is
-        # allocated once by LazyTensorStorage and then written in place.
-        data = storage._storage
-        if data is not self._source:  # first call, or storage reloaded (resume)
-            self._leaves = {role: data.get(key) for role, key in self.roles.items()}
-            self._source = data
-        filled = len(storage)
-        index = torch.randint(0, filled, (self.batch_size,), device=data.device)
-        return {role: tensor.index_select(0, index) for role, tensor in self._leaves.items()}
-
-
-def sampler_roles(update: LeanTD3Update, stored_keys: Sequence[NestedKey]) -> dict:
-    """The roles ``update`` reads, with ``steps`` when the buffer stores ``steps_to_next_obs``."""
-    roles = dict(update.keys)
-    if STEPS_TO_NEXT_OBS in stored_keys:
-        roles["steps"] = STEPS_TO_NEXT_OBS
-    return roles
-
-
-__all__ = [
-    "LeanTD3Update",
-    "ReplaySampler",
-    "UnsupportedNetworkError",
-    "require_cuda",
-    "sampler_roles",
-]
+__all__ = ["LeanTD3Update", "UnsupportedNetworkError", "require_cuda"]

@@ -1,29 +1,95 @@
-"""The documents a set of runs makes: learning curves and their table
-(:mod:`dyne_torchrl.results`) beside rliable's aggregate statistics and performance profiles
-(:mod:`dyne_torchrl.statistics`), as ``sota_scripts/plot.py`` and ``reproduce.py`` write them."""
+"""The documents a set of runs makes: curves, tables and statistics, and the tables in docs/.
+
+:func:`summarize` writes what ``sota_scripts/plot.py`` and ``reproduce.py`` make of runs: their
+learning curves and table (:mod:`dyne_torchrl.results`) beside rliable's aggregate statistics and
+performance profiles (:mod:`dyne_torchrl.statistics`) and, where the runs hold null draws, their
+effects against the decoder-noise null (also :mod:`dyne_torchrl.statistics`).
+
+A markdown file's generated tables sit between markers that say how to make them::
+
+    <!-- table:vertical_null kind=null source=curves/vertical_50k.csv reps=2000 -->
+    ...the generated table...
+    <!-- /table:vertical_null -->
+
+``source`` names curves files (comma-separated, relative to the markdown file);
+:func:`regenerate` recomputes every marked table from them (``sota_scripts/tables.py``), so that
+no number in a table is typed by hand and a test can check that none drifted. The options of each
+kind are those of :data:`TABLE_OPTIONS` (booleans ``true``/``false``, steps comma-separated).
+"""
 
 from __future__ import annotations
 
+import functools
 import os
-from collections.abc import Iterable, Sequence
+import re
+import shlex
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
-from dyne_torchrl.anchors import Anchor, anchors_for
+from dyne_torchrl.anchors import Anchor, anchors_for, read_anchors
 from dyne_torchrl.checkpoint import atomic_file
 from dyne_torchrl.results import (
     DEFAULT_STEPS,
     ResultsError,
-    find_runs,
+    Run,
     learning_curves,
+    load_runs,
     markdown_table,
     plot_curves,
+    shifted,
     truncated,
 )
-from dyne_torchrl.statistics import REPS, plot_performance_profiles, statistics_table
+from dyne_torchrl.statistics import (
+    REPS,
+    null_table,
+    plot_performance_profiles,
+    run_score,
+    statistics_table,
+)
+
+#: The x-axis label of curves whose DynE runs start after their embedding's random steps.
+INTERACTION_LABEL = "environment steps, the embedding's random steps included"
+#: What such curves and their table measure, for its caption.
+INTERACTION_NOTE = (
+    "Steps count every env step a run used: a DynE run's curve starts after its embedding's "
+    "random steps (embedding.dataset_size x k, e.g. 100k windows x 4 = 400k), TD3's at 0; the "
+    "curves compare interaction with the environment, not RL steps. "
+)
+
+
+def windowed(runs: Sequence[Run], until: int | None, since: int | None) -> list[Run]:
+    """The runs' evaluations from ``since`` to ``until`` (:func:`~dyne_torchrl.results.truncated`),
+    runs with none left out; an error if no run has one."""
+    if until is None and since is None:
+        return list(runs)
+    kept = [run for run in (truncated(run, until, since) for run in runs) if len(run.steps)]
+    if not kept:
+        raise ResultsError(
+            f"No run has an evaluation from step {since or 0} to {until or 'its end'}; "
+            "widen --since/--until."
+        )
+    return kept
+
+
+def span_note(since: int | None, until: int | None) -> str:
+    """``, evaluations from step 1000 to 25000`` (or nothing), for a table's header."""
+    if since is not None and until is not None:
+        return f", evaluations from step {since} to {until}"
+    if since is not None:
+        return f", evaluations from step {since}"
+    return "" if until is None else f", evaluations up to step {until}"
+
+
+def revisions_note(runs: Sequence[Run]) -> str:
+    """`` (code revision aa6f8c3)``: the revisions curves files record, or nothing."""
+    revisions = sorted({run.revision for run in runs if run.revision})
+    if not revisions:
+        return ""
+    return f" (code revision{'s' if len(revisions) > 1 else ''} {', '.join(revisions)})"
 
 
 def summarize(
-    sweep_dirs: Iterable[str | os.PathLike],
+    sources: Iterable[str | os.PathLike],
     out_dir: str | os.PathLike,
     steps: Sequence[int] = DEFAULT_STEPS,
     name: str = "curves",
@@ -32,40 +98,171 @@ def summarize(
     until: int | None = None,
     since: int | None = None,
     anchors: Sequence[Anchor] = (),
+    include_untrained: bool = False,
+    interaction: bool = False,
 ) -> tuple[Path, Path]:
-    """Plot the runs under ``sweep_dirs`` to ``<out_dir>/<name>.png``, their performance
-    profiles to ``<name>-profiles.png``, and tabulate them in ``<out_dir>/<name>.md`` (the
-    curves at ``steps``, then rliable's aggregate statistics against ``baseline``, see
-    :mod:`dyne_torchrl.statistics`, ``reps`` bootstrap resamples, default its ``REPS``);
-    return the curves' PNG and the table's path. ``until``: only the evaluations at or before
-    that step count, so that runs of different lengths compare over a common span; ``since``:
-    only those at or after it (a late window's score, less noisy than the last evaluation).
-    ``anchors``: published curves drawn and tabulated beside the runs of their environment (an
-    :class:`~dyne_torchrl.anchors.AnchorError` if none is for the runs' environments)."""
+    """Plot the runs of ``sources`` (sweep directories or curves files) to
+    ``<out_dir>/<name>.png``, their performance profiles to ``<name>-profiles.png``, and
+    tabulate them in ``<out_dir>/<name>.md``; return the curves' PNG and the table's path.
+
+    The table holds the curves at ``steps``, rliable's aggregate statistics against
+    ``baseline`` (:mod:`dyne_torchrl.statistics`, ``reps`` bootstrap resamples, default its
+    ``REPS``) and, where the runs hold null draws of ``baseline``, their effects against that
+    null (:func:`~dyne_torchrl.statistics.null_table`). ``until``: only the evaluations at or
+    before that step count, so that runs of different lengths compare over a common span;
+    ``since``: only those at or after it (a late window's score, less noisy than the last
+    evaluation). ``include_untrained``: score every evaluation, step 0 included (the tables
+    before issue 26).
+    ``interaction``: curves against all the env steps a run used, its embedding's random steps
+    first (the scores do not depend on it). ``anchors``: published curves drawn and tabulated
+    beside the runs of their environment (an :class:`~dyne_torchrl.anchors.AnchorError` if none
+    is for the runs' environments)."""
     reps = REPS if reps is None else reps
-    runs = find_runs(sweep_dirs)
-    if until is not None or since is not None:
-        runs = [truncated(run, until, since) for run in runs]
-        runs = [run for run in runs if len(run.steps)]
-        if not runs:
-            raise ResultsError(
-                f"No run has an evaluation from step {since or 0} to {until or 'its end'}; "
-                "widen --since/--until."
-            )
+    runs = windowed(load_runs(sources), until, since)
     anchors = anchors_for(anchors, {run.env for run in runs})
-    curves = learning_curves(runs)
-    png = plot_curves(curves, Path(out_dir) / f"{name}.png", anchors=anchors)
-    profiles = plot_performance_profiles(runs, Path(out_dir) / f"{name}-profiles.png", reps)
+    curves = learning_curves([shifted(run) for run in runs] if interaction else runs)
+    xlabel = INTERACTION_LABEL if interaction else "environment steps"
+    png = plot_curves(curves, Path(out_dir) / f"{name}.png", anchors=anchors, xlabel=xlabel)
+    score = functools.partial(run_score, include_untrained=include_untrained)
+    profiles = Path(out_dir) / f"{name}-profiles.png"
+    plot_performance_profiles(runs, profiles, reps, score=score)
     table = Path(out_dir) / f"{name}.md"
-    span = ""
-    if since is not None:
-        span += f", evaluations from step {since}"
-    if until is not None:
-        span += f", evaluations up to step {until}" if since is None else f" to {until}"
-    header = f"![learning curves]({png.name})\n\n{len(runs)} runs{span}.\n\n"
+    header = (
+        f"![learning curves]({png.name})\n\n{len(runs)} runs{revisions_note(runs)}"
+        f"{span_note(since, until)}.\n\n{INTERACTION_NOTE if interaction else ''}"
+    )
     stats = f"\n## Aggregate statistics\n\n![performance profiles]({profiles.name})\n\n"
     text = header + markdown_table(curves, steps, anchors=anchors) + stats
-    text += statistics_table(runs, baseline, reps=reps)
+    text += statistics_table(runs, baseline, reps=reps, include_untrained=include_untrained)
+    if nulls := null_table(runs, baseline, reps=reps, include_untrained=include_untrained):
+        text += f"\n## Against the decoder-noise null\n\n{nulls}"
     with atomic_file(table, ".tmp.md") as tmp:
         tmp.write_text(text)
     return png, table
+
+
+def _flag(text: str) -> bool:
+    if text not in ("true", "false"):
+        raise ValueError(f"expected true or false, got {text!r}")
+    return text == "true"
+
+
+def _steps(text: str) -> list[int]:
+    return [int(float(item)) for item in text.split(",")]
+
+
+#: How each marker option is read.
+OPTION_TYPES: dict[str, Callable[[str], object]] = {
+    "source": str,
+    "env": str,
+    "steps": _steps,
+    "since": lambda text: _steps(text)[0],
+    "until": lambda text: _steps(text)[0],
+    "interaction": _flag,
+    "anchors": str,
+    "baseline": str,
+    "reps": int,
+    "seed": int,
+    "include_untrained": _flag,
+    "include_baseline": _flag,
+}
+_COMMON = ("source", "env", "since", "until")
+#: The options each kind of marked table takes (``source`` is required).
+TABLE_OPTIONS = {
+    "curves": (*_COMMON, "steps", "interaction", "anchors"),
+    "statistics": (*_COMMON, "baseline", "reps", "seed", "include_untrained"),
+    "null": (*_COMMON, "baseline", "reps", "seed", "include_untrained", "include_baseline"),
+}
+
+OPENING = re.compile(r"<!-- table:([\w.-]+)")
+MARKED_TABLE = re.compile(
+    r"<!-- table:(?P<name>[\w.-]+)(?P<options>[^\n]*?) -->\n(?P<body>.*?)<!-- /table:(?P=name) -->",
+    re.DOTALL,
+)
+
+
+def marker_options(name: str, text: str) -> dict[str, object]:
+    """The options of a marker's ``key=value`` words, read and checked against its kind."""
+    try:
+        words = dict(word.partition("=")[::2] for word in shlex.split(text))
+    except ValueError as err:  # an unclosed quote
+        raise ResultsError(f"table {name}: {err}.") from err
+    kind = words.pop("kind", None)
+    if kind not in TABLE_OPTIONS:
+        raise ResultsError(f"table {name}: kind must be one of {', '.join(TABLE_OPTIONS)}.")
+    unknown = sorted(set(words) - set(TABLE_OPTIONS[kind]))
+    if unknown or "source" not in words:
+        raise ResultsError(
+            f"table {name}: a {kind} table takes source= and {', '.join(TABLE_OPTIONS[kind][1:])}"
+            f"{'; not ' + ', '.join(unknown) if unknown else ''}."
+        )
+    try:
+        options = {key: OPTION_TYPES[key](value) for key, value in words.items()}
+    except ValueError as err:
+        raise ResultsError(f"table {name}: {err}.") from err
+    return {"kind": kind, **options}
+
+
+def marked_table(options: dict[str, object], base: Path) -> str:
+    """The text of a marked table: the runs of its curves files (relative to ``base``), then
+    the table its kind makes of them."""
+    options = dict(options)
+    kind, sources = options.pop("kind"), str(options.pop("source")).split(",")
+    runs = load_runs([base / source for source in sources])
+    if (env := options.pop("env", None)) is not None:
+        runs = [run for run in runs if run.env == env]
+    runs = windowed(runs, options.pop("until", None), options.pop("since", None))
+    header = f"From {', '.join(sources)}: {len(runs)} runs{revisions_note(runs)}.\n\n"
+    if kind == "curves":
+        anchors = read_anchors(base / options["anchors"]) if "anchors" in options else []
+        interaction = options.get("interaction", False)
+        curves = learning_curves([shifted(run) for run in runs] if interaction else runs)
+        table = markdown_table(
+            curves,
+            options.get("steps", DEFAULT_STEPS),
+            anchors=anchors_for(anchors, {run.env for run in runs}),
+        )
+        return header + (INTERACTION_NOTE if interaction else "") + table
+    if kind == "statistics":
+        return header + statistics_table(runs, **options)
+    return header + null_table(runs, **options)
+
+
+def regenerate(text: str, base: Path) -> str:
+    """``text`` with every marked table made again from its curves files (relative to
+    ``base``, the markdown file's folder)."""
+    unclosed = sorted(set(OPENING.findall(text)) - set(marked_tables(text)))
+    if unclosed:
+        raise ResultsError(
+            f"table {', '.join(unclosed)}: no closing <!-- /table:NAME --> after its marker."
+        )
+
+    def table(match: re.Match) -> str:
+        options = marker_options(match["name"], match["options"])
+        opening = f"<!-- table:{match['name']}{match['options']} -->"
+        return f"{opening}\n\n{marked_table(options, base)}\n<!-- /table:{match['name']} -->"
+
+    return MARKED_TABLE.sub(table, text)
+
+
+def marked_tables(text: str) -> list[str]:
+    """The names of the marked tables of a markdown text."""
+    return [match["name"] for match in MARKED_TABLE.finditer(text)]
+
+
+def update_tables(paths: Iterable[str | os.PathLike], check: bool = False) -> list[Path]:
+    """Regenerate the marked tables of the markdown files ``paths`` in place (``check``: only
+    compare); return the files whose tables were (or, checking, would be) different."""
+    changed = []
+    for path in map(Path, paths):
+        text = path.read_text()
+        try:
+            new = regenerate(text, path.parent)
+        except ResultsError as err:
+            raise ResultsError(f"{path}: {err}") from err
+        if new != text:
+            changed.append(path)
+            if not check:
+                with atomic_file(path, ".tmp.md") as tmp:
+                    tmp.write_text(new)
+    return changed

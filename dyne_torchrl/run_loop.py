@@ -228,5 +228,11 @@ class CheckpointedRun:
         return value
 
     def score(self) -> float:
-        """The run's score: its mean evaluation return over all its evaluations."""
-        return sum(value for _, value in self.history) / len(self.history)
+        """The run's score: its mean evaluation return over the evaluations after learning
+        began (steps past ``agent.init_random_steps``; step 0, the untrained policy through
+        the run's decoder, is no learning), as ``dyne_torchrl.statistics.run_score``; NaN
+        before the first of them."""
+        learning = [
+            value for step, value in self.history if step > self.cfg.agent.init_random_steps
+        ]
+        return sum(learning) / len(learning) if learning else float("nan")

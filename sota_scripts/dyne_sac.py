@@ -22,20 +22,9 @@ import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
-from torchrl.collectors import Collector
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.objectives import SoftUpdate
 from tqdm import tqdm
 
-from dyne_torchrl import run_loop, training
-from dyne_torchrl.builders import (
-    check_observation,
-    make_embedding,
-    make_latent_env,
-    make_logger,
-    make_sac,
-    resolve_device,
-)
+from dyne_torchrl import agents, builders, run_loop, training
 from dyne_torchrl.config import check_config
 from dyne_torchrl.envs.action_sequence import RAW_STEPS
 from dyne_torchrl.training import EVAL_SEED
@@ -50,37 +39,33 @@ def main(cfg: DictConfig) -> float:
 
 
 def run(cfg: DictConfig, run_dir: Path) -> float:
-    """Train DynE-SAC with outputs in ``run_dir``; return the mean evaluation return over the
-    run (the score ``dyne_td3.py`` returns too)."""
+    """Train DynE-SAC with outputs in ``run_dir``; return its score, the mean evaluation
+    return after the warm-up (the score ``dyne_td3.py`` returns too)."""
     check_config(cfg, run_dir)
-    check_observation(cfg, "dyne_sac")
-    device = resolve_device(cfg.device)
+    agents.check_agent(cfg)
+    device = builders.resolve_device(cfg.device)
     resume = run_loop.check_resume(cfg, run_dir)
     training.configure_torch()
-    decoder, state_encoder, geometry = make_embedding(cfg, "dyne_sac", device, run_dir)
+    decoder, state_encoder, geometry = builders.make_embedding(cfg, "dyne_sac", device, run_dir)
     torch.manual_seed(cfg.seed)  # after the embedding: the same draws, trained or cached
-    train_env = make_latent_env(cfg, decoder, seed=cfg.seed, state_encoder=state_encoder)
-    eval_env = make_latent_env(
-        cfg, decoder, cfg.eval_episodes, EVAL_SEED, device, state_encoder=state_encoder
-    )
+
+    def latent_env(num_envs=None, seed=cfg.seed, env_device=None):  # acting through the decoder
+        return builders.make_latent_env(cfg, decoder, num_envs, seed, env_device, state_encoder)
+
+    train_env, eval_env = latent_env(), latent_env(cfg.eval_episodes, EVAL_SEED, device)
     # One evaluation episode in latent steps (k raw steps each, the last one possibly fewer).
     eval_steps = math.ceil(cfg.env.max_episode_steps / decoder.k)
-    loss, actor = make_sac(cfg, train_env)
-    loss.to(device)
-    target_updater = SoftUpdate(loss, tau=cfg.agent.tau)
-    optimizer = torch.optim.Adam(loss.parameters(), lr=cfg.agent.lr)
-    storage = LazyTensorStorage(int(cfg.agent.buffer_size), device=device)
-    replay_buffer = TensorDictReplayBuffer(storage=storage, batch_size=cfg.agent.batch_size)
-    logger = make_logger(cfg, run_dir, f"{cfg.env.name}-dyne_sac-seed{cfg.seed}")
+    replay_buffer = builders.make_replay_buffer(cfg, device)
+    agent = agents.make_agent(cfg, train_env, replay_buffer, device)
+    logger = builders.make_logger(cfg, run_dir, f"{cfg.env.name}-dyne_sac-seed{cfg.seed}")
     training.log_metrics(logger, geometry, 0)
 
     def evaluate(step: int) -> float:
         eval_env.set_seed(EVAL_SEED + step)  # the episodes dyne_td3.py evaluates at this step
-        return training.evaluate(actor, eval_env, eval_steps)
+        return training.evaluate(agent.policy, eval_env, eval_steps)
 
-    modules = {"loss": loss, "optimizer": optimizer}
     run = run_loop.CheckpointedRun(
-        cfg, run_dir, modules, replay_buffer, evaluate, logger, device, frames=0, updates=0
+        cfg, run_dir, agent.modules, replay_buffer, evaluate, logger, device, frames=0, updates=0
     )
     run.start(resume)
     steps, frames, updates = run.steps, run.counters["frames"], run.counters["updates"]
@@ -88,33 +73,19 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
     progress = tqdm(total=cfg.total_steps, initial=steps, desc="dyne_sac", unit="step")
     for stop in run.segments():  # each ends at a checkpoint; a resumed run starts one
         train_env.set_seed(cfg.seed + steps)
-        collector = Collector(
-            train_env,
-            actor,
-            frames_per_batch=cfg.agent.frames_per_batch,
-            total_frames=-1,  # the budget is in raw steps, counted below
-            init_random_frames=max(0, random_frames - frames),
-            device=device,
-            auto_register_policy_transforms=False,  # the actor keeps no per-episode state
-        )
+        warmup = max(0, random_frames - frames)  # latent steps of random actions still due
+        collector = builders.make_collector(cfg, train_env, agent.policy, device, warmup)
         for batch in collector:
             raw = int(batch["next", RAW_STEPS].sum())
             steps, frames = steps + raw, frames + batch.numel()
             if steps >= stop:
                 run_loop.end_episodes(batch)  # the checkpoint's cut, before the batch is stored
-            replay_buffer.extend(batch.reshape(-1))
+            replay_buffer.extend(agent.transitions(batch))
             metrics = {}
             if frames > random_frames and len(replay_buffer) >= cfg.agent.batch_size:
                 for _ in range(int(raw * cfg.agent.utd_ratio)):
-                    losses = loss(replay_buffer.sample())
-                    # The three losses touch disjoint parameters (TorchRL detaches across them).
-                    total = losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"]
-                    optimizer.zero_grad(set_to_none=True)
-                    total.backward()
-                    optimizer.step()
-                    target_updater.step()
+                    metrics = agent.update(agent.sample())
                     updates += 1
-                    metrics = losses
                 metrics = {f"train/{key}": float(value.detach()) for key, value in metrics.items()}
                 training.check_finite(metrics, steps)
             training.log_metrics(logger, metrics, steps)

@@ -25,7 +25,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 from tqdm import tqdm
 
-from dyne_torchrl import builders, run_loop, training
+from dyne_torchrl import agents, builders, run_loop, training
 from dyne_torchrl.config import check_config, warn_ignored_settings
 from dyne_torchrl.training import EVAL_SEED
 
@@ -40,13 +40,13 @@ def main(cfg: DictConfig) -> float:
 
 def run(cfg: DictConfig, run_dir: Path) -> float:
     """Train the agent of ``cfg`` with outputs in ``run_dir``; return the run's score, its mean
-    evaluation return over all its evaluations (the objective ``hydra/sweeper=optuna_nu``
+    evaluation return after learning began, step 0 apart (the objective ``hydra/sweeper=optuna_nu``
     maximizes; ``dyne_torchrl.statistics.run_score``)."""
     check_config(cfg, run_dir)  # direct callers skip the Hydra callback
     if HydraConfig.initialized():
         warn_ignored_settings(cfg, list(HydraConfig.get().overrides.task))
     device = builders.resolve_device(cfg.device)
-    agent_name = builders.check_agent(cfg)
+    agent_name = agents.check_agent(cfg)
     resume = run_loop.check_resume(cfg, run_dir)
     training.configure_torch()
     timings = {}
@@ -60,11 +60,8 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
         return builders.make_rl_env(cfg, decoder, num_envs, seed, env_device, state_encoder)
 
     train_env, eval_env = rl_env(), rl_env(cfg.eval_episodes, EVAL_SEED, device)
-    agent = builders.make_agent(cfg, train_env, decoder)
-    agent.loss.to(device)
     replay_buffer = builders.make_replay_buffer(cfg, device)
-    critic_opt, actor_opt = builders.make_optimizers(cfg, agent.loss)
-    update, sample = builders.make_update_step(cfg, agent, replay_buffer, critic_opt, actor_opt)
+    agent = agents.make_agent(cfg, train_env, replay_buffer, device, decoder)
     logger = builders.make_logger(cfg, run_dir, f"{cfg.env.name}-{agent_name}-seed{cfg.seed}")
     training.log_metrics(logger, geometry, 0)  # beside the returns on a dashboard
 
@@ -72,9 +69,8 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
         eval_env.set_seed(EVAL_SEED + step)
         return training.evaluate(agent.policy, eval_env, cfg.env.max_episode_steps)
 
-    modules = {"loss": agent.loss, "critic_optimizer": critic_opt, "actor_optimizer": actor_opt}
     run = run_loop.CheckpointedRun(
-        cfg, run_dir, modules, replay_buffer, evaluate, logger, device, updates=0
+        cfg, run_dir, agent.modules, replay_buffer, evaluate, logger, device, updates=0
     )
     run.start(resume)  # the checkpoint, or the untrained policy's evaluation (the reference's)
     steps, updates, warmup = run.steps, run.counters["updates"], cfg.agent.init_random_steps
@@ -101,7 +97,7 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
             for _ in range(int(batch.numel() * cfg.agent.utd_ratio) if steps > warmup else 0):
                 if len(replay_buffer) < cfg.agent.batch_size:
                     break
-                out = update(sample(), updates)  # the storage is on `device`
+                out = agent.update(agent.sample(), updates)  # the storage is on `device`
                 updates += 1
             metrics.update({f"train/{k}": float(v) for k, v in out.items()})  # syncs a GPU
             phases.lap("update")
@@ -129,7 +125,7 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
         training.record_video(agent.policy, env, video, length, logger=logger, step=steps)
     training.close_logger(logger)
     score = run.score()
-    log.info("Final evaluation return %.2f at step %d, score (mean over the run) %.2f (%s)",
+    log.info("Final evaluation return %.2f at step %d, score (mean after learning began) %.2f (%s)",
              run.last_return, run.steps, score, run_dir)  # fmt: skip
     return score
 

@@ -2,20 +2,29 @@
 
     python sota_scripts/plot.py multirun/2026-01-01_12-00-00
     python sota_scripts/plot.py SWEEP [SWEEP ...] --out results --steps 1000,9000,24000,49000
+    python sota_scripts/plot.py SWEEP --export docs/curves/vertical_50k.csv --revision aa6f8c3
 
 Every run under the sweep directories (a directory with ``eval.csv`` and ``.hydra/config.yaml``)
-counts once; runs are grouped by environment and variant (TD3, DynE-TD3, iso-TD3, iso-log-TD3,
-iso-harmonic-TD3, relaxed-TD3, and ``-enc`` for ``iso.target=both``; DynE-SAC from
-``dyne_sac.py``). ``--until STEP`` keeps the evaluations up to STEP (e.g. 25k-step DynE-SAC runs
-beside 50k-step DynE-TD3 runs), ``--since STEP`` those from STEP on (the score of a late window,
-e.g. ``--since 250001 --until 300000``). Writes ``<name>.png`` (mean
-and 95% percentile bootstrap over seeds, one panel per environment) and ``<name>.md`` (the table at
-``--steps``, then rliable's IQM, mean and P(X > ``--baseline``) of each variant's score, its mean
-return over the run; see :mod:`dyne_torchrl.statistics`) and ``<name>-profiles.png`` (performance
-profiles) into ``--out`` (default: the first sweep directory), and prints the table.
+counts once; a curves file (``.csv``, written by ``--export``) stands for the runs it holds.
+Runs are grouped by environment and variant (TD3, DynE-TD3, its null draws ``DynE-TD3 (null)``
+from ``embedding.decoder_seed``, iso-TD3, iso-log-TD3, iso-harmonic-TD3, relaxed-TD3, and ``-enc``
+for ``iso.target=both``; DynE-SAC from ``dyne_sac.py``). ``--until STEP`` keeps the evaluations up
+to STEP (e.g. 25k-step DynE-SAC runs beside 50k-step DynE-TD3 runs), ``--since STEP`` those from
+STEP on (the score of a late window, e.g. ``--since 250001 --until 300000``). Writes
+``<name>.png`` (mean and 95% percentile bootstrap over seeds, one panel per environment) and
+``<name>.md`` (the table at ``--steps``, then rliable's IQM, mean and P(X > ``--baseline``) of
+each variant's score, its mean return after learning begins, with the step-0 return apart, and the
+effects against the baseline's null where there are null draws; see :mod:`dyne_torchrl.statistics`
+and its null_table) and ``<name>-profiles.png`` (performance profiles) into ``--out``
+(default: the first sweep directory), and prints the table. ``--include-step0`` scores every
+evaluation, step 0 included, as the tables before issue 26; ``--interaction`` puts the
+embedding's random steps on the x-axis (DynE curves start at 400k, TD3's at 0).
 ``--anchors FILE`` (repeatable) draws and tabulates published curves beside the runs of their
 task, e.g. ``docs/anchors/td3_fujimoto2018.csv`` (TD3's own HalfCheetah and Hopper curves; the
-format: :mod:`dyne_torchrl.anchors`).
+format: :mod:`dyne_torchrl.anchors`). ``--export FILE`` also writes the runs' curves to a curves
+file (one row per run and evaluation step), the source of the tables in ``docs/``
+(``sota_scripts/tables.py``); a run directory does not record its code revision: ``--revision``
+names it.
 """
 
 from __future__ import annotations
@@ -25,7 +34,7 @@ from pathlib import Path
 
 from dyne_torchrl.anchors import AnchorError, read_anchors
 from dyne_torchrl.report import summarize
-from dyne_torchrl.results import DEFAULT_STEPS, ResultsError
+from dyne_torchrl.results import DEFAULT_STEPS, ResultsError, load_runs, write_curves
 
 
 def step(text: str) -> int:
@@ -44,7 +53,9 @@ def step_list(text: str) -> list[int]:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("sweep_dirs", nargs="+", type=Path, help="directories holding runs")
+    parser.add_argument(
+        "sweep_dirs", nargs="+", type=Path, help="directories holding runs, or curves files"
+    )
     parser.add_argument("--out", type=Path, help="output directory (default: the first sweep)")
     parser.add_argument(
         "--steps",
@@ -76,12 +87,31 @@ def main(argv: list[str] | None = None) -> None:
         type=step,
         help="count only evaluations at or after this step (a late window's score)",
     )
+    parser.add_argument(
+        "--include-step0",
+        action="store_true",
+        help="score every evaluation, step 0 included (the tables before issue 26)",
+    )
+    parser.add_argument(
+        "--interaction",
+        action="store_true",
+        help="curves against all env steps: DynE runs start after their embedding's random steps",
+    )
+    parser.add_argument("--export", type=Path, help="also write the runs' curves to this CSV")
+    parser.add_argument(
+        "--revision", default="", help="the code revision of the runs, for --export"
+    )
     args = parser.parse_args(argv)
+    out = args.out or (
+        args.sweep_dirs[0].parent if args.sweep_dirs[0].suffix == ".csv" else args.sweep_dirs[0]
+    )
     try:
         anchors = [anchor for path in args.anchors for anchor in read_anchors(path)]
+        if args.export is not None:
+            exported = write_curves(load_runs(args.sweep_dirs), args.export, args.revision)
         png, table = summarize(
             args.sweep_dirs,
-            args.out or args.sweep_dirs[0],
+            out,
             args.steps,
             args.name,
             baseline=args.baseline,
@@ -89,11 +119,13 @@ def main(argv: list[str] | None = None) -> None:
             until=args.until,
             since=args.since,
             anchors=anchors,
+            include_untrained=args.include_step0,
+            interaction=args.interaction,
         )
     except (AnchorError, ResultsError) as err:
         raise SystemExit(f"error: {err}") from err
     print(table.read_text())
-    print(f"Wrote {png} and {table}")
+    print(f"Wrote {png} and {table}" + (f", and {exported}" if args.export else ""))
 
 
 if __name__ == "__main__":

@@ -10,6 +10,10 @@ regularized too), DynE-TD3 and TD3. Budgets: ``paper`` is 3 seeds of ReacherVert
 steps and ReacherTurn for 1e6, from states (SPEC §5); ``quick`` is 3 seeds of ReacherVertical for
 2.5e4 steps, a few hours on a 2-core machine.
 
+``--null-draws N`` adds the decoder-noise null every DynE comparison is measured against (issue
+26): DynE-TD3 at ν = 0 with its decoder alone redrawn by ``embedding.decoder_seed=1..N`` on every
+seed, tabulated as effects against that null (``dyne_torchrl.statistics.null_table``).
+
 The commands (printed by ``--dry-run``, a shell script that does the same) run from the
 repository root; TD3 ignores the iso group, so it has its own multirun rather than one run per iso
 value. Every multirun gets its own sweep directory under ``--out``, which then holds
@@ -74,6 +78,21 @@ FIGURES = {
     },
 }
 
+#: The multirun of the null draws: DynE-TD3 at ν = 0, decoder seeds 1..N (``null_overrides``).
+NULL_SWEEP = "dyne_td3-null"
+
+
+def null_overrides(draws: int) -> list[str]:
+    """The overrides of ``draws`` null draws a seed; each in its own directory (the default
+    subdirectory names the seed only)."""
+    return [
+        "agent=dyne_td3",
+        "iso=none",
+        "embedding.decoder_seed=" + ",".join(map(str, range(1, draws + 1))),
+        "hydra.sweep.subdir=seed${seed}_dseed${embedding.decoder_seed}",
+    ]
+
+
 #: Launchers that run several jobs on this machine at once: one thread each avoids
 #: oversubscribing its cores.
 PARALLEL_LAUNCHERS = ("joblib", "submitit_local")
@@ -99,11 +118,15 @@ def commands(
     out: Path,
     resume: bool,
     overrides: list[str],
+    null_draws: int = 0,
 ) -> list[list[str]]:
     """The multirun command lines (``python`` standing for this interpreter)."""
     lines = []
+    sweeps = dict(FIGURES[figure])
+    if null_draws:
+        sweeps[NULL_SWEEP] = null_overrides(null_draws)
     for env, total_steps in budget.total_steps.items():
-        for name, variant in FIGURES[figure].items():
+        for name, variant in sweeps.items():
             lines.append(
                 [
                     "python",
@@ -180,6 +203,13 @@ def main(
     parser.add_argument("--n-jobs", type=int, default=2, help="parallel joblib jobs")
     parser.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 (default: 3)")
     parser.add_argument(
+        "--null-draws",
+        type=int,
+        default=0,
+        help="DynE-TD3 runs at nu = 0 a seed whose decoder alone is redrawn: the null the "
+        "variants are measured against (issue 26 asks for 3 or more; default: none)",
+    )
+    parser.add_argument(
         "--out", type=Path, help="output directory (default: multirun/figure<N>-<budget>)"
     )
     parser.add_argument(
@@ -188,8 +218,8 @@ def main(
     parser.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
     parser.add_argument("overrides", nargs="*", help="Hydra overrides for every run (after --)")
     args = parser.parse_args(argv)
-    if args.seeds < 1 or args.n_jobs < 1:
-        parser.error("--seeds and --n-jobs must be at least 1")
+    if args.seeds < 1 or args.n_jobs < 1 or args.null_draws < 0:
+        parser.error("--seeds and --n-jobs must be at least 1, --null-draws at least 0")
 
     budget = BUDGETS[args.budget]
     name = f"figure{args.figure}"
@@ -203,6 +233,7 @@ def main(
         out,
         args.resume,
         args.overrides,
+        args.null_draws,
     )
     env, prefix = dict(os.environ), []
     if args.launcher in PARALLEL_LAUNCHERS:

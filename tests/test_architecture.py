@@ -19,11 +19,28 @@ LAYERS = [
     {"data"},  # random-behaviour datasets, plan returns
     {"objectives"},  # the paper's equations as losses
     {"embedding", "lean_update"},  # embedding training; the default TD3 update
-    {"config", "training", "builders", "run_loop"},  # what the scripts assemble
+    {"config", "training", "run_loop"},  # the typed settings; the loop's pieces and checkpoints
+    {"agents"},  # one module per agent kind: its builder, runtime object and update
+    {"builders"},  # the assembly the agents share (embedding, envs, collector, logger)
     {"anchors", "results", "statistics", "report"},  # documents from finished runs
     {"__init__"},
 ]
 LAYER = {part: index for index, parts in enumerate(LAYERS) for part in parts}
+
+# Repeated blocks: `duplicates --repo dyne_torchrl` pairs no 6 lines of code inside the package but
+# these declarations, whose shape is not logic written twice:
+# - imposed by TorchRL's LossModule key protocol (`_AcceptedKeys` dataclass, `default_keys`,
+#   `tensor_keys`, `out_keys`): objectives/dyne.py ~ objectives/state_action.py,
+#   objectives/decoder.py ~ objectives/state_action.py;
+# - TensorDictModule constructors, sizes then `in_key(s)` / `out_key(s)` keywords (tensordict's
+#   convention), for the mirrored DynE reference arguments (action_dim, k, embed_dim, hidden,
+#   layers): modules/action_embedding.py ActionEncoder ~ ActionDecoder; modules/state_action.py
+#   StateEncoder ~ FramePredictor;
+# - signatures and fields that list the same settings with their defaults (not TorchRL's): the
+#   fields of embedding/config.py's ActionEmbeddingSettings; data/pixel_windows.py's
+#   pixel_dataset_bytes ~ make_pixel_window_dataset ~ modules/state_action.py StateActionDynE;
+#   and the one-line size properties of the two window datasets (data/windows.py ~
+#   data/pixel_windows.py).
 
 
 def _part(path: Path) -> str:
@@ -117,3 +134,17 @@ def test_every_subpackage_is_installed():
         for p in PACKAGE.rglob("__init__.py")
     }
     assert folders <= listed
+
+
+def test_the_lean_update_reads_networks_through_their_own_api():
+    """``lean_update`` runs the actor and critic through their functional forwards: what it
+    imports from ``modules`` are functions, no network class to look inside."""
+    import importlib
+
+    from torch import nn
+
+    for module, names in _imports(PACKAGE / "lean_update.py"):
+        if module.startswith("dyne_torchrl.modules"):
+            for name in names:
+                imported = getattr(importlib.import_module(module), name)
+                assert not (isinstance(imported, type) and issubclass(imported, nn.Module)), name

@@ -2,6 +2,7 @@
 
 import importlib.util
 import re
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -12,30 +13,53 @@ from dyne_torchrl.anchors import read_anchors
 from dyne_torchrl.checkpoint import write_eval_log
 from dyne_torchrl.report import summarize
 from dyne_torchrl.results import (
+    CURVE_COLUMNS,
     VARIANTS,
     ResultsError,
     bootstrap_ci,
+    embedding_steps,
     env_title,
     few_seeds_caveat,
     find_runs,
     learning_curves,
+    load_runs,
     markdown_table,
+    null_variant,
+    read_curves,
+    run_label,
+    shifted,
     step_label,
     truncated,
     variant_name,
+    variant_sort_key,
+    write_curves,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def write_run(sweep, env, agent, seed, returns, steps=None, kind=None, target="decoder"):
+def write_run(
+    sweep,
+    env,
+    agent,
+    seed,
+    returns,
+    steps=None,
+    kind=None,
+    target="decoder",
+    decoder_seed=None,
+    coeffs=None,
+    init_random_steps=0,
+):
     """A run directory as dyne_td3.py leaves it: eval.csv and .hydra/config.yaml."""
-    run = sweep / env / agent / f"iso-{kind}-{target}" / f"seed{seed}"
+    draw = "" if decoder_seed is None else f"_dseed{decoder_seed}"
+    run = sweep / env / agent / f"iso-{kind}-{target}" / f"seed{seed}{draw}"
     (run / ".hydra").mkdir(parents=True)
     config = {
         "env": {"name": env},
-        "agent": {"name": agent},
-        "iso": {"kind": kind, "target": target},
+        "agent": {"name": agent, "init_random_steps": init_random_steps},
+        "iso": {"kind": kind, "target": target, **(coeffs or {})},
+        "embedding": {"dataset_size": 100_000, "k": 4, "decoder_seed": decoder_seed},
         "seed": seed,
         # Saved unresolved by Hydra, and unresolvable outside a Hydra run: must not be read.
         "cache_dir": "${hydra:runtime.cwd}/.dyne_cache",
@@ -160,15 +184,22 @@ def test_markdown_table_holds_the_means_at_the_last_evaluation_not_beyond(sweep)
 
 def test_the_caption_says_what_an_interval_over_so_few_seeds_is(sweep, tmp_path):
     root, _, _ = sweep
-    # The sweep's largest variant has 3 seeds: its intervals are about [min, max].
+    # Rows of 3 seeds and of 1: their intervals are about [min, max].
     table = markdown_table(learning_curves(find_runs([root])), steps=[1000])
-    assert "With 3 runs or fewer per variant, as here, the interval is about [min, max]" in table
+    assert "Where a row has n = 1-3 runs, the interval is about [min, max] of the runs" in table
     for seed in range(5):
         write_run(tmp_path / "five", "reacher_vertical", "td3", seed, [-30.0, -10.0 - seed])
     five = markdown_table(learning_curves(find_runs([tmp_path / "five"])), steps=[1000])
-    assert "about [min, max]" not in five and "With at most 5 runs per variant" in five
-    assert few_seeds_caveat(1, "the interval", "the mean").startswith("With 1 run or fewer")
+    assert "about [min, max]" not in five
+    assert "Where a row has n = 5 runs, the interval is a 5-run percentile-bootstrap interval" in (
+        five
+    )
+    assert few_seeds_caveat(1, "the interval", "the mean").startswith("Where a row has n = 1 run,")
     assert few_seeds_caveat(0, "the interval", "the mean") == ""
+    assert few_seeds_caveat(30, "the interval", "the mean") == ""
+    mixed = few_seeds_caveat([3, 5, 10], "each interval", "the estimate")
+    assert "n = 3 runs, each interval is about [min, max]" in mixed
+    assert "n = 5-10 runs, each interval is a 5-10-run percentile-bootstrap interval" in mixed
 
 
 def test_summarize_writes_the_plot_and_the_table(sweep):
@@ -295,3 +326,141 @@ def test_step_axis_labels_are_short():
 def test_gym_tasks_are_titled_by_their_gymnasium_id():
     assert env_title("hopper") == "Hopper-v5" and env_title("halfcheetah") == "HalfCheetah-v5"
     assert env_title("reacher_turn") == "ReacherTurn-v2" and env_title("other") == "other"
+
+
+def test_a_redrawn_decoder_is_a_null_draw_at_nu_0_and_another_draw_otherwise():
+    assert variant_name("dyne_td3", None, decoder_seed=1) == "DynE-TD3 (null)"
+    assert variant_name("dyne_td3", None, decoder_seed=None) == "DynE-TD3"
+    assert variant_name("td3", None, decoder_seed=1) == "TD3"  # TD3 has no decoder
+    acting = variant_name("dyne_td3", "iso", "decoder", {"decoder": 0.01}, decoder_seed=2)
+    assert acting == "iso-TD3 (ν_d=0.01, redrawn decoder)"
+    assert variant_name("dyne_td3", "iso", decoder_seed=2) == "iso-TD3 (redrawn decoder)"
+    sac = variant_name("dyne_sac", None, sac={"alpha_init": 0.05}, decoder_seed=3)
+    assert sac == "DynE-SAC (α_0=0.05, null)"
+    assert null_variant("DynE-TD3") == "DynE-TD3 (null)"
+    assert null_variant("DynE-SAC (α_0=0.05)") == sac
+    assert sorted(["iso-TD3", "DynE-TD3 (null)", "TD3", "DynE-TD3"], key=variant_sort_key) == [
+        "TD3",
+        "DynE-TD3",
+        "DynE-TD3 (null)",
+        "iso-TD3",
+    ]
+
+
+def test_a_run_reads_its_decoder_seed_embedding_steps_and_learning_start(tmp_path):
+    write_run(tmp_path, "hopper", "td3", 0, [1.0, 2.0], init_random_steps=25000)
+    write_run(tmp_path, "hopper", "dyne_td3", 0, [1.0, 2.0], decoder_seed=7)
+    td3, null = sorted(find_runs([tmp_path]), key=lambda run: run.variant != "TD3")
+    assert (td3.decoder_seed, td3.embedding_steps, td3.learning_starts) == (None, 0, 25000)
+    assert (null.variant, null.decoder_seed, null.embedding_steps) == (
+        "DynE-TD3 (null)",
+        7,
+        400_000,
+    )
+    assert run_label(null) == "DynE-TD3 (null) seed 0, decoder seed 7"
+
+
+def test_null_draws_of_a_seed_count_once_in_its_curve(tmp_path):
+    for draw, returns in ((1, [-40.0, -20.0]), (2, [-30.0, -10.0]), (3, [-20.0, -12.0])):
+        write_run(tmp_path, "reacher_vertical", "dyne_td3", 0, returns, decoder_seed=draw)
+    write_run(tmp_path, "reacher_vertical", "dyne_td3", 1, [-50.0, -30.0], decoder_seed=1)
+    (curve,) = learning_curves(find_runs([tmp_path]))
+    assert curve.variant == "DynE-TD3 (null)" and curve.seeds.tolist() == [2, 2]
+    # Seed 0 is the mean of its three draws (-14 at step 1000), then averaged with seed 1.
+    assert curve.mean.tolist() == pytest.approx([(-30.0 - 50.0) / 2, (-14.0 - 30.0) / 2])
+    write_run(tmp_path / "again", "reacher_vertical", "dyne_td3", 0, [-1.0], decoder_seed=2)
+    with pytest.raises(ResultsError, match=r"both DynE-TD3 \(null\) seed 0, decoder seed 2"):
+        find_runs([tmp_path])
+
+
+def test_interaction_counted_starts_dyne_curves_after_the_embedding_steps(sweep):
+    root, _, _ = sweep
+    runs = find_runs([root / "a", root / "b"])
+    starts = {(run.variant, int(shifted(run).steps[0])) for run in runs}
+    assert starts == {("TD3", 0), ("DynE-TD3", 400_000), ("iso-TD3", 400_000)}
+    dyne = next(run for run in runs if run.variant == "DynE-TD3")
+    np.testing.assert_array_equal(shifted(dyne).returns, dyne.returns)
+    get = {"embedding.dataset_size": 10_000, "embedding.k": 4, "embedding.stride": None}.get
+    assert embedding_steps(get) == 40_000
+    assert embedding_steps({"embedding.dataset_size": 100, "embedding.k": 4}.get) == 400
+    no_dataset = replace(dyne, embedding_steps=None)
+    with pytest.raises(ResultsError, match="does not say how many random steps"):
+        shifted(no_dataset)
+
+
+def test_the_plot_script_counts_interaction_and_scores_step0_on_request(sweep):
+    root, _, _ = sweep
+    script, out = _plot_script(), root / "out"
+    script.main([str(root / "a"), str(root / "b"), "--out", str(out), "--reps", "100"])
+    default = (out / "curves.md").read_text()
+    script.main(
+        [str(root / "a"), str(root / "b"), "--out", str(out), "--reps", "100", "--steps", "3000,"
+         "401000", "--interaction", "--include-step0", "--name", "counted"]
+    )  # fmt: skip
+    counted = (out / "counted.md").read_text()
+    assert "a DynE run's curve starts after its embedding's random steps" in counted
+    assert "| DynE-TD3 | - | -21.0 [-22.0, -20.0] (n=3) |" in counted  # none by 3000 any more
+    assert "untrained actor's at step 0 included" in counted
+    assert "step 0 is reported apart" in default and "random steps (embedding" not in default
+
+
+def test_curves_files_hold_the_runs_and_their_revision_exactly(tmp_path):
+    write_run(tmp_path / "runs", "reacher_vertical", "td3", 0, [0.1 + 0.2, -1 / 3])
+    write_run(tmp_path / "runs", "reacher_vertical", "dyne_td3", 0, [-5.0, 1e-17], decoder_seed=2)
+    runs = find_runs([tmp_path / "runs"])
+    with pytest.raises(
+        ResultsError,
+        match=r"No code revision for DynE-TD3 \(null\) seed 0, decoder seed 2, TD3 seed 0",
+    ):
+        write_curves(runs, tmp_path / "curves.csv")
+    path = write_curves(runs, tmp_path / "curves.csv", revision="aa6f8c3")
+    lines = path.read_text().splitlines()
+    assert lines[0] == ",".join(CURVE_COLUMNS)
+    assert lines[1] == "reacher_vertical,TD3,0,,aa6f8c3,0,0,0,0.30000000000000004"
+    assert lines[3] == "reacher_vertical,DynE-TD3 (null),0,2,aa6f8c3,400000,0,0,-5.0"
+    back = read_curves(path)
+    for run, again in zip(sorted(runs, key=run_label), sorted(back, key=run_label), strict=True):
+        assert again.revision == "aa6f8c3" and again.path == path
+        fields = ("env", "variant", "seed", "decoder_seed", "embedding_steps", "learning_starts")
+        assert [getattr(again, f) for f in fields] == [getattr(run, f) for f in fields]
+        np.testing.assert_array_equal(again.steps, run.steps)
+        np.testing.assert_array_equal(again.returns, run.returns)  # bit for bit
+    # A curves file beside run directories; its runs keep their revision when written again.
+    write_run(tmp_path / "more", "reacher_vertical", "td3", 1, [-2.0])
+    merged = write_curves(load_runs([path, tmp_path / "more"]), tmp_path / "m.csv", "bb12345")
+    assert {run.revision for run in read_curves(merged)} == {"aa6f8c3", "bb12345"}
+    with pytest.raises(ResultsError, match=r"are both DynE-TD3 \(null\) seed 0, decoder seed 2"):
+        load_runs([path, tmp_path / "runs"])
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        ("step,return\n0,1\n", "is not a curves file"),
+        (",".join(CURVE_COLUMNS) + "\n", "has a header but no rows"),
+        (",".join(CURVE_COLUMNS) + "\nr,TD3,zero,,a,0,0,0,1.0\n", "line 2: not a curves row"),
+        (",".join(CURVE_COLUMNS) + "\nr,TD3,0,,a,0,0,9,1\nr,TD3,0,,a,0,0,0,1\n", "do not increase"),
+    ],
+    ids=["other-header", "no-rows", "not-a-number", "steps-back"],
+)
+def test_a_bad_curves_file_is_named(tmp_path, content, message):
+    path = tmp_path / "curves.csv"
+    path.write_text(content)
+    with pytest.raises(ResultsError, match=message):
+        read_curves(path)
+    with pytest.raises(ResultsError, match="Cannot read the curves file"):
+        read_curves(tmp_path / "missing.csv")
+
+
+def test_the_plot_script_exports_the_curves_it_plots(sweep):
+    root, _, _ = sweep
+    script, csv_file = _plot_script(), root / "docs" / "curves" / "sweep.csv"
+    argv = [str(root / "a"), str(root / "b"), "--out", str(root / "out"), "--reps", "100"]
+    with pytest.raises(SystemExit, match="--revision"):
+        script.main([*argv, "--export", str(csv_file)])
+    script.main([*argv, "--export", str(csv_file), "--revision", "aa6f8c3"])
+    from_dirs = (root / "out" / "curves.md").read_text()
+    script.main([str(csv_file), "--reps", "100"])  # plots the curves file beside itself
+    from_file = (csv_file.parent / "curves.md").read_text()
+    assert "7 runs (code revision aa6f8c3)." in from_file
+    assert from_file.replace(" (code revision aa6f8c3)", "") == from_dirs

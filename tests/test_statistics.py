@@ -1,38 +1,57 @@
 """rliable's aggregates of run scores (``dyne_torchrl.statistics``) against hand-computed cases,
 and the variant names that keep runs at other weights apart."""
 
-import warnings
-
 import numpy as np
 import pytest
 from test_results import write_run
 
-from dyne_torchrl.results import find_runs, variant_name, variant_sort_key
+from dyne_torchrl.results import (
+    ResultsError,
+    find_runs,
+    truncated,
+    variant_name,
+    variant_sort_key,
+)
 from dyne_torchrl.statistics import (
+    final_return,
     interval_estimates,
+    learning_score,
     paired_difference,
     probability_of_improvement,
     run_score,
     scores_by_variant,
     statistics_table,
+    step0_return,
 )
 
 REPS = 300
 
 
-@pytest.fixture(autouse=True)
-def _quiet():
-    # arch (under rliable) warns that its RandomState argument will change.
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FutureWarning)
-        yield
+def test_run_score_is_the_mean_return_after_learning_begins(tmp_path):
+    write_run(tmp_path / "a", "reacher_vertical", "td3", 0, [-40.0, -20.0, -10.0, -6.0])
+    (run,) = find_runs([tmp_path / "a"])
+    assert run_score(run) == pytest.approx(-12.0)  # steps 1000-3000: step 0 is not scored
+    assert run_score(run, include_untrained=True) == pytest.approx(-19.0)  # the old score
+    assert run_score(run, until=1000) == pytest.approx(-20.0)
+    assert run_score(run, until=1000, include_untrained=True) == pytest.approx(-30.0)
+    assert step0_return(run) == -40.0 and final_return(run) == -6.0
+    # Uniform actions and no update to step 1000: the actor evaluated there is untrained too.
+    write_run(tmp_path / "b", "hopper", "td3", 0, [1.0, 2.0, 5.0, 7.0], init_random_steps=1000)
+    (late,) = find_runs([tmp_path / "b"])
+    assert run_score(late) == pytest.approx(6.0)
+    assert np.isnan(step0_return(truncated(late, since=1000)))
+    with pytest.raises(ResultsError, match="no evaluation after learning begins"):
+        run_score(truncated(late, until=1000))
+    assert learning_score(np.array([0, 5, 10]), np.array([1.0, 2.0, 4.0]), 5) == 4.0
+    assert np.isnan(learning_score(np.array([0]), np.array([1.0])))
 
 
-def test_run_score_is_the_mean_return_over_the_evaluations(tmp_path):
-    write_run(tmp_path, "reacher_vertical", "td3", 0, [-40.0, -20.0, -10.0, -6.0])
-    (run,) = find_runs([tmp_path])
-    assert run_score(run) == pytest.approx(-19.0)
-    assert run_score(run, until=1000) == pytest.approx(-30.0)  # steps 0 and 1000
+def test_a_seed_with_several_draws_scores_their_mean(tmp_path):
+    for draw, last in ((1, -10.0), (2, -20.0), (3, -60.0)):
+        write_run(tmp_path, "reacher_vertical", "dyne_td3", 0, [-50.0, last], decoder_seed=draw)
+    write_run(tmp_path, "reacher_vertical", "dyne_td3", 1, [-50.0, -4.0], decoder_seed=1)
+    scores = scores_by_variant(find_runs([tmp_path]), "reacher_vertical")
+    assert scores == {"DynE-TD3 (null)": {0: pytest.approx(-30.0), 1: -4.0}}
 
 
 def test_iqm_and_mean_with_their_intervals():
@@ -44,6 +63,23 @@ def test_iqm_and_mean_with_their_intervals():
     low, high = estimates["A"]["mean"][1:]
     assert 1.0 <= low < 2.5 < high <= 4.0
     assert estimates["B"]["IQM"] == pytest.approx((5.0, 5.0, 5.0))  # no spread, no interval
+
+
+def test_rliable_intervals_are_the_same_each_time_and_leave_numpy_alone():
+    scores = {"A": {0: 1.0, 1: 2.0, 2: 7.0}, "B": {0: 3.0, 1: 5.0, 2: 4.0}}
+    np.random.seed(5)  # noqa: NPY002
+    before = np.random.get_state()[1].copy()  # noqa: NPY002
+    first = (
+        interval_estimates(scores, reps=REPS),
+        probability_of_improvement(scores, "B", reps=REPS),
+    )
+    assert (np.random.get_state()[1] == before).all()  # noqa: NPY002
+    again = (
+        interval_estimates(scores, reps=REPS),
+        probability_of_improvement(scores, "B", reps=REPS),
+    )
+    assert first == again
+    assert interval_estimates(scores, seed=1, reps=REPS) != first[0]
 
 
 def test_probability_of_improvement_closed_forms():
@@ -76,11 +112,21 @@ def test_statistics_table_names_the_baseline_and_the_runs(tmp_path):
     assert "P(X > DynE-TD3)" in table
     assert rows["iso-TD3"].split(" | ")[5] == "1.00 [1.00, 1.00]"  # every iso run is better
     assert rows["DynE-TD3"].split(" | ")[5] == "-"
+    # Scored from step 1000 on: -10 - seed, whose IQM over 3 seeds is their mean, -11.
+    assert rows["DynE-TD3"].split(" | ")[2].startswith("-11.00 [")
+    assert rows["iso-TD3"].split(" | ")[2] == "-5.00 [-5.00, -5.00]"
+    # The untrained actor's return is reported apart: -30 at step 0 on every seed.
+    assert rows["iso-TD3"].endswith("| -30.0 [-30.0, -30.0] |")
+    assert "step 0 is reported apart" in table
     assert set(scores_by_variant(runs, "reacher_vertical")) == {"DynE-TD3", "iso-TD3"}
     # 3 complete runs per variant: the caption says the intervals are about [min, max] and
     # calls none of them a confidence interval.
-    assert "With 3 runs or fewer per variant, as here, each interval is about [min, max]" in table
+    assert "Where a row has n = 3 runs, each interval is about [min, max]" in table
     assert " CI" not in table
+    old = statistics_table(runs, "DynE-TD3", reps=REPS, include_untrained=True)
+    rows = {line.split(" | ")[0].strip("| "): line for line in old.splitlines() if "|" in line}
+    assert rows["iso-TD3"].split(" | ")[2] == "-17.50 [-17.50, -17.50]"  # (-30 - 5) / 2
+    assert "the untrained actor's at step 0 included" in old
 
 
 def test_variants_away_from_the_paper_weights_say_so():

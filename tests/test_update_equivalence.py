@@ -11,17 +11,13 @@ import torch.nn.functional as F
 from hydra import compose, initialize_config_dir
 from tensordict import TensorDict
 
-from dyne_torchrl.builders import (
-    make_agent,
-    make_optimizers,
-    make_replay_buffer,
-    make_rl_env,
-    make_update_step,
-)
+from dyne_torchrl.agents import make_agent
+from dyne_torchrl.builders import make_replay_buffer, make_rl_env
 from dyne_torchrl.modules.action_embedding import ActionDecoder
 from dyne_torchrl.modules.agents import Critic
 
 B, OBS, LATENT, K, MAX_E = 64, 11, 2, 4, 3.0
+CPU = torch.device("cpu")
 CONF_DIR = str(Path(__file__).resolve().parents[1] / "conf")
 
 
@@ -53,7 +49,7 @@ def test_optimized_update_matches_a_straightforward_one(implementation):
     decoder = ActionDecoder(2, K)
     decoder.set_latent_stats(torch.zeros(2), torch.ones(2), MAX_E)
     torch.manual_seed(0)
-    agent = make_agent(cfg, make_rl_env(cfg, decoder), decoder)
+    agent = make_agent(cfg, make_rl_env(cfg, decoder), make_replay_buffer(cfg, CPU), CPU, decoder)
     loss = agent.loss
     # The straightforward twin: plain modules holding the same initial weights.
     actor = copy.deepcopy(loss.actor_network[0].module)
@@ -97,10 +93,7 @@ def test_optimized_update_matches_a_straightforward_one(implementation):
                     tp.data.mul_(1 - tau).add_(tau * p.data)
         return critic_loss
 
-    critic_optimizer, actor_optimizer = make_optimizers(cfg, loss)
-    update, _ = make_update_step(
-        cfg, agent, make_replay_buffer(cfg, torch.device("cpu")), critic_optimizer, actor_optimizer
-    )
+    update = agent.update
     assert type(update).__name__ == ("LeanTD3Update" if implementation == "lean" else "function")
     for index in range(4):
         batch = _batch(index)
@@ -123,7 +116,7 @@ def _td3_agent(overrides):
     with initialize_config_dir(config_dir=CONF_DIR, version_base=None):
         cfg = compose(config_name="config", overrides=["cache_dir=.", "agent=td3", *overrides])
     torch.manual_seed(0)
-    agent = make_agent(cfg, make_rl_env(cfg))
+    agent = make_agent(cfg, make_rl_env(cfg), make_replay_buffer(cfg, CPU), CPU)
     return cfg, agent
 
 
@@ -132,17 +125,13 @@ def test_lean_td3_update_matches_torchrls_td3loss():
     parameters, update after update (critic, actor and target networks)."""
     runs = {}
     for implementation in ("lean", "torchrl"):
-        cfg, agent = _td3_agent([f"agent.update={implementation}"])
-        optimizers = make_optimizers(cfg, agent.loss)
-        update, _ = make_update_step(
-            cfg, agent, make_replay_buffer(cfg, torch.device("cpu")), *optimizers
-        )
+        _, agent = _td3_agent([f"agent.update={implementation}"])
         losses = []
         for index in range(6):
             batch = _batch(index).rename_key_("latent_action", "action")
             batch["action"] = batch["action"].clamp(-1, 1)
             torch.manual_seed(200 + index)
-            losses.append(update(batch, index))
+            losses.append(agent.update(batch, index))
         runs[implementation] = losses, agent.loss.state_dict()
     (lean_losses, lean_state), (ref_losses, ref_state) = runs["lean"], runs["torchrl"]
     for lean, ref in zip(lean_losses, ref_losses, strict=True):
@@ -160,7 +149,7 @@ def test_lean_td3_update_matches_torchrls_td3loss():
 def test_replay_sampler_draws_what_the_buffer_would():
     from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
-    from dyne_torchrl.lean_update import ReplaySampler
+    from dyne_torchrl.data.replay import ReplaySampler
 
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(500), batch_size=32)
     buffer.extend(_batch(0))  # 64 of 500 slots filled
@@ -189,14 +178,8 @@ def test_replay_sampler_draws_what_the_buffer_would():
     ],
 )
 def test_update_options_fail_clearly(overrides, message):
-    cfg, agent = _td3_agent(overrides)
     with pytest.raises(ValueError, match=message):
-        make_update_step(
-            cfg,
-            agent,
-            make_replay_buffer(cfg, torch.device("cpu")),
-            *make_optimizers(cfg, agent.loss),
-        )
+        _td3_agent(overrides)
 
 
 def test_compiled_lean_update_matches_the_eager_one(monkeypatch):
@@ -239,13 +222,12 @@ def test_auto_update_leaves_encoder_networks_to_torchrl(tmp_path):
     with initialize_config_dir(config_dir=CONF_DIR, version_base=None):
         cfg = compose(config_name="config", overrides=[f"cache_dir={tmp_path}", *overrides])
     cfg.agent.update = "auto"
-    agent = make_agent(cfg, make_rl_env(cfg))
-    buffer = make_replay_buffer(cfg, torch.device("cpu"))
-    update, sample = make_update_step(cfg, agent, buffer, *make_optimizers(cfg, agent.loss))
-    assert type(update).__name__ == "function" and sample == buffer.sample
+    env, buffer = make_rl_env(cfg), make_replay_buffer(cfg, CPU)
+    agent = make_agent(cfg, env, buffer, CPU)
+    assert type(agent.update).__name__ == "function" and agent.sample == buffer.sample
     cfg.agent.update = "lean"
     with pytest.raises(TypeError, match=r"Use agent\.update=torchrl"):
-        make_update_step(cfg, agent, buffer, *make_optimizers(cfg, agent.loss))
+        make_agent(cfg, env, buffer, CPU)
 
 
 def _lean_update_of(actor):

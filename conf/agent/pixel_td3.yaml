@@ -1,7 +1,7 @@
 # TD3 on raw pixels (DynE's pixel baseline, SPEC §6-7; needs obs=pixels): TD3's settings, with
 # the actor and each twin critic seeing the uint8 frame stack through a conv encoder of its own
 # (e_s's conv stack without BatchNorm, then a linear layer, LayerNorm and tanh), trained end to
-# end by its loss. See dyne_torchrl.modules.agents.PixelEncoder and builders.make_agent.
+# end by its loss. See dyne_torchrl.modules.agents.PixelEncoder and dyne_torchrl.agents.pixel_td3.
 defaults:
   - td3
   - _self_

@@ -39,6 +39,7 @@ from torchrl.envs.utils import step_mdp
 from tqdm import tqdm
 
 from dyne_torchrl.artifacts import build_or_load
+from dyne_torchrl.data.windows import window_dataset_key
 from dyne_torchrl.envs import make_env
 
 #: Bump when the generation or storage format changes, so that old caches are not reused.
@@ -245,36 +246,18 @@ class PixelWindowDataset:
 
 
 def pixel_window_dataset_key(
-    task: str,
-    *,
-    k: int,
-    size: int,
-    stride: int,
-    seed: int,
-    num_envs: int,
-    episode_steps: int,
-    warmup_steps: int,
-    image_size: int,
+    task: str, *, stride: int, warmup_steps: int, image_size: int, **settings: int
 ) -> dict[str, Any]:
-    """Everything that determines the stored frames (the cache key).
+    """Everything that determines the stored frames (the cache key): the state dataset's
+    settings (``settings``: ``k``, ``size``, ``seed``, ``num_envs``, ``episode_steps``; see
+    :func:`~dyne_torchrl.data.windows.window_dataset_key`) and the frames'.
 
     ``frame_stack`` is not in it: stacks are assembled when sampled, so every stack size reads
     the same stored frames.
     """
-    return {
-        "format": FORMAT_VERSION,
-        "task": task,
-        "k": k,
-        "size": size,
-        "stride": stride,
-        "seed": seed,
-        "num_envs": num_envs,
-        "episode_steps": episode_steps,
-        "warmup_steps": warmup_steps,
-        "image_size": image_size,
-        "obs": "pixels",
-        "policy": "uniform",
-    }
+    frames = {"stride": stride, "warmup_steps": warmup_steps, "image_size": image_size}
+    key = {**window_dataset_key(task, **settings), "format": FORMAT_VERSION, **frames}
+    return {**key, "obs": "pixels"}
 
 
 def make_pixel_window_dataset(
@@ -303,17 +286,9 @@ def make_pixel_window_dataset(
     per_episode = windows_per_episode(episode_steps, k, stride)
     episodes = math.ceil(size / per_episode)
     steps = warmup_steps + episode_steps
-    key = pixel_window_dataset_key(
-        task,
-        k=k,
-        size=size,
-        stride=stride,
-        seed=seed,
-        num_envs=num_envs,
-        episode_steps=episode_steps,
-        warmup_steps=warmup_steps,
-        image_size=image_size,
-    )
+    frames = {"stride": stride, "warmup_steps": warmup_steps, "image_size": image_size}
+    settings = {"k": k, "size": size, "seed": seed, "num_envs": num_envs}
+    key = pixel_window_dataset_key(task, **frames, **settings, episode_steps=episode_steps)
     # The action size is only known from the env; the shapes are fixed before any memory is
     # used (expanded zeros), so the memory map can be allocated and filled in place.
     probe = make_env(task=task, obs="state")

@@ -53,17 +53,20 @@ ACTION_BOUND = 1.0
 #: the name it had, so that artifacts made before the rename are still found.
 RENAMED_SETTINGS = {"epochs": "encoder_epochs"}
 
-#: The settings of the action decoder stage (SPEC §3), in its cache key.
-DECODER_SETTINGS = (
-    "hidden",
-    "dec_layers",
-    "decoder_epochs",
-    "decoder_steps_per_epoch",
-    "batch_size",
-    "lr",
-    "eta",
-    "norm",
-    "stats_batches",
+# The settings of each stage, in its cache key (fields of the settings classes below):
+#: DynE's encoder stage (e_a and f, SPEC §2);
+ENCODER_SETTINGS = tuple(
+    "encoder_epochs windows_per_epoch batch_size lr alpha hidden layers predictor_state".split()
+)
+#: SA-DynE's model (e_s, e_a and the frame predictor, SPEC §6), less its ``encoder_epochs``;
+SA_DYNE_SETTINGS = tuple(
+    "frame_stack windows_per_epoch batch_size lr state_kl action_kl kl_period kl_constant_after "
+    "state_embed_dim hidden layers predicted_frames".split()
+)
+#: the action decoder stage (SPEC §3).
+DECODER_SETTINGS = tuple(
+    "hidden dec_layers decoder_epochs decoder_steps_per_epoch batch_size lr eta norm "
+    "stats_batches".split()
 )
 
 
@@ -186,6 +189,31 @@ class ActionEmbeddingSettings:
             key.pop("reduction", None)
         return key
 
+    def _dataset_settings(self) -> dict[str, Any]:
+        """The dataset settings both embeddings have, by their dataset function's names."""
+        names = {"k": "k", "size": "dataset_size", "seed": "seed", "num_envs": "data_envs"}
+        settings = {name: getattr(self, field) for name, field in names.items()}
+        return {**settings, "episode_steps": self.episode_steps}
+
+    def _encoder_stage_key(self, name: str, settings: dict[str, Any]) -> dict[str, Any]:
+        """The first stage's key: the data, the seed, the stage's ``settings`` under ``name``
+        and iso on the encoder (``data_key`` is each embedding's dataset key)."""
+        data = self.data_key()  # type: ignore[attr-defined]
+        iso = self.iso_key("encoder")
+        return {
+            "format": FORMAT_VERSION,
+            "data": data,
+            "seed": self.seed,
+            name: settings,
+            "iso": iso,
+        }
+
+    def _decoder_stage_key(self, name: str, upstream: dict[str, Any]) -> dict[str, Any]:
+        """d_a's key: the first stage's key ``upstream`` under ``name``, the decoder settings
+        and iso on the decoder."""
+        decoder, iso = self.decoder_settings_key(), self.iso_key("decoder")
+        return {"format": FORMAT_VERSION, name: upstream, "decoder": decoder, "iso": iso}
+
     def decoder_settings_key(self) -> dict[str, Any]:
         key = {name: getattr(self, name) for name in DECODER_SETTINGS}
         if self.decoder_seed is not None:  # absent by default: the earlier keys hold
@@ -215,15 +243,6 @@ class EmbeddingConfig(ActionEmbeddingSettings):
     alpha: float = 1e-4
     predictor_state: str = "reference"
 
-    def _dataset_settings(self) -> dict[str, Any]:
-        return {
-            "k": self.k,
-            "size": self.dataset_size,
-            "seed": self.seed,
-            "num_envs": self.data_envs,
-            "episode_steps": self.episode_steps,
-        }
-
     def data_key(self) -> dict[str, Any]:
         return window_dataset_key(self.task, **self._dataset_settings())
 
@@ -237,32 +256,12 @@ class EmbeddingConfig(ActionEmbeddingSettings):
 
     def encoder_key(self) -> dict[str, Any]:
         """What determines e_a and f: the data, their own settings, iso on the encoder."""
-        names = (
-            "encoder_epochs",
-            "windows_per_epoch",
-            "batch_size",
-            "lr",
-            "alpha",
-            "hidden",
-            "layers",
-            "predictor_state",
-        )
-        return {
-            "format": FORMAT_VERSION,
-            "data": self.data_key(),
-            "seed": self.seed,
-            "encoder": {name: getattr(self, name) for name in names},
-            "iso": self.iso_key("encoder"),
-        }
+        encoder = {name: getattr(self, name) for name in ENCODER_SETTINGS}
+        return self._encoder_stage_key("encoder", encoder)
 
     def decoder_key(self) -> dict[str, Any]:
         """What determines d_a: the encoder, its own settings, iso on the decoder."""
-        return {
-            "format": FORMAT_VERSION,
-            "encoder": self.encoder_key(),
-            "decoder": self.decoder_settings_key(),
-            "iso": self.iso_key("decoder"),
-        }
+        return self._decoder_stage_key("encoder", self.encoder_key())
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -306,16 +305,8 @@ class PixelEmbeddingConfig(ActionEmbeddingSettings):
         return self.k if self.stride is None else self.stride
 
     def _dataset_settings(self) -> dict[str, Any]:
-        return {
-            "k": self.k,
-            "size": self.dataset_size,
-            "stride": self.window_stride,
-            "seed": self.seed,
-            "num_envs": self.data_envs,
-            "episode_steps": self.episode_steps,
-            "warmup_steps": self.warmup_steps,
-            "image_size": self.image_size,
-        }
+        pixels = {"stride": self.window_stride, "warmup_steps": self.warmup_steps}
+        return {**super()._dataset_settings(), **pixels, "image_size": self.image_size}
 
     def data_key(self) -> dict[str, Any]:
         return pixel_window_dataset_key(self.task, **self._dataset_settings())
@@ -331,39 +322,14 @@ class PixelEmbeddingConfig(ActionEmbeddingSettings):
 
     def model_key(self) -> dict[str, Any]:
         """What determines e_s, e_a and the frame predictor."""
-        names = (
-            "frame_stack",
-            "windows_per_epoch",
-            "batch_size",
-            "lr",
-            "state_kl",
-            "action_kl",
-            "kl_period",
-            "kl_constant_after",
-            "state_embed_dim",
-            "hidden",
-            "layers",
-            "predicted_frames",
-        )
-        model = {name: getattr(self, name) for name in names}
+        model = {name: getattr(self, name) for name in SA_DYNE_SETTINGS}
         # The setting's name before it was renamed: the models cached since keep their keys.
         model["epochs"] = self.encoder_epochs
-        return {
-            "format": FORMAT_VERSION,
-            "data": self.data_key(),
-            "seed": self.seed,
-            "model": model,
-            "iso": self.iso_key("encoder"),
-        }
+        return self._encoder_stage_key("model", model)
 
     def decoder_key(self) -> dict[str, Any]:
         """What determines d_a: the SA-DynE model, the decoder settings, iso on the decoder."""
-        return {
-            "format": FORMAT_VERSION,
-            "model": self.model_key(),
-            "decoder": self.decoder_settings_key(),
-            "iso": self.iso_key("decoder"),
-        }
+        return self._decoder_stage_key("model", self.model_key())
 
 
 def hydra_settings(cfg: DictConfig) -> dict[str, Any]:

@@ -301,12 +301,5 @@ def train_or_load_pixel_embedding(
         cache_dir, "sa_dyne_decoder", config, encoder, decoder_windows, measure, device
     )
     model.requires_grad_(False)
-    return TrainedPixelEmbedding(
-        model=model,
-        decoder=decoder,
-        config=config,
-        model_dir=model_dir,
-        decoder_dir=decoder_dir,
-        metrics={"model": model_metrics, "decoder": decoder_metrics},
-        geometry=geometry,
-    )
+    metrics = {"model": model_metrics, "decoder": decoder_metrics}
+    return TrainedPixelEmbedding(model, decoder, config, model_dir, decoder_dir, metrics, geometry)

@@ -129,13 +129,8 @@ def train_or_load_embedding(
     )
     # The decoder was trained against a frozen encoder; keep the returned one frozen too.
     encoder.requires_grad_(False)
+    metrics = {"encoder": encoder_metrics, "decoder": decoder_metrics}
+    geometry = {"encoder": encoder_geom, "decoder": decoder_geom}
     return TrainedEmbedding(
-        encoder=encoder,
-        predictor=predictor,
-        decoder=decoder,
-        config=config,
-        encoder_dir=encoder_dir,
-        decoder_dir=decoder_dir,
-        metrics={"encoder": encoder_metrics, "decoder": decoder_metrics},
-        geometry={"encoder": encoder_geom, "decoder": decoder_geom},
+        encoder, predictor, decoder, config, encoder_dir, decoder_dir, metrics, geometry
     )

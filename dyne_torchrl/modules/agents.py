@@ -5,16 +5,38 @@ Both follow the DynE reference (itself Fujimoto's TD3): 400-300 ReLU MLPs, the a
 an 11-d state (SPEC §5): ``max(1, int(0.5 * state_dim // action_dim))`` copies, where for DynE-TD3
 the "action" is the latent ``w`` together with the plan step ``i``.
 
+Each network computes through a functional forward over plain parameter tensors
+(:meth:`Actor.functional`, :meth:`Critic.functional`, :meth:`Critic.twin_functional`): its own
+``forward`` calls it on its own parameters, and the lean update
+(:mod:`dyne_torchrl.lean_update`) on a loss's parameters, target copies and stacked twin
+critics (:meth:`~Actor.layers` reads them from a TensorDict that mirrors the network), so the
+layer layout (:func:`mlp`) and the critic's input live here alone. :func:`functional_network`
+finds the network inside TorchRL's wrappers, refusing anything else that computes.
+
 The raw-pixel TD3 baseline puts a :class:`PixelEncoder` in front of the same networks.
 """
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
+
 import torch
-from tensordict.nn import TensorDictModule
+import torch.nn.functional as F
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 
 from dyne_torchrl.modules.state_action import ConvTrunk
+
+Layers = list[tuple[torch.Tensor, torch.Tensor]]
+"""An MLP's ``(weight, bias)`` pairs in forward order."""
+
+Linear = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
+
+
+class UnsupportedNetworkError(TypeError):
+    """A network computes something its functional forward does not."""
 
 
 def _mlp(in_dim: int, out_dim: int, hidden: tuple[int, ...]) -> nn.Sequential:
@@ -29,13 +51,13 @@ def _mlp(in_dim: int, out_dim: int, hidden: tuple[int, ...]) -> nn.Sequential:
 def linear_layer_names(mlp: nn.Sequential, prefix: str = "") -> list[tuple[str, str]]:
     """The ``(weight, bias)`` parameter names of ``mlp``'s Linear layers, in forward order.
 
-    Raises ``TypeError`` unless ``mlp`` is Linear layers with a ReLU between each two (what
-    ``_mlp`` builds): the names alone would then not describe what the network computes.
+    Raises :class:`UnsupportedNetworkError` unless ``mlp`` is Linear layers with a ReLU between
+    each two (what ``_mlp`` builds): the names alone would then not describe what it computes.
     """
     children = list(mlp.named_children())
     kinds = [type(m) for _, m in children]
     if kinds != [nn.Linear, nn.ReLU] * (len(kinds) // 2) + [nn.Linear]:
-        raise TypeError(
+        raise UnsupportedNetworkError(
             "linear_layer_names describes Linear/ReLU stacks ending in a Linear layer; this one "
             f"holds {[kind.__name__ for kind in kinds]}."
         )
@@ -43,7 +65,69 @@ def linear_layer_names(mlp: nn.Sequential, prefix: str = "") -> list[tuple[str, 
     return [(f"{lead}{name}.weight", f"{lead}{name}.bias") for name, _ in children[::2]]
 
 
-class Actor(nn.Module):
+def mlp(
+    x: torch.Tensor, layers: Layers, first: Linear = F.linear, linear: Linear = F.linear
+) -> torch.Tensor:
+    """The networks' MLP on plain tensors: Linear layers with a ReLU between each two, none
+    after (what ``_mlp`` builds). ``first`` and ``linear`` compute the first and the later
+    layers (:func:`twin_mlp` gives its batched products)."""
+    for index, (weight, bias) in enumerate(layers):
+        x = (linear if index else first)(x, weight, bias)
+        if index < len(layers) - 1:
+            x = torch.relu(x)
+    return x
+
+
+def _twin_first(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+    # One product for both first layers: they read the same input.
+    twins, width = weight.shape[0], weight.shape[1]
+    h = torch.addmm(bias.flatten().unsqueeze(1), weight.flatten(0, 1), x.t())
+    return h.view(twins, width, x.shape[0])
+
+
+def _twin_next(h: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+    return torch.baddbmm(bias.unsqueeze(-1), weight, h)
+
+
+def twin_mlp(x: torch.Tensor, layers: Layers) -> torch.Tensor:
+    """Stacked copies of one MLP at once (TD3's twin critics): ``x`` is ``[B, in]``, the weights
+    ``[copies, out, in]``; returns ``[copies, B, out]``.
+
+    Activations are kept feature-major (``[copies, features, B]``, i.e. ``h^T = W x^T``) so that
+    the weight gradients come out of the batched products in the weights' own ``[out, in]``
+    layout; batch-major products would need a transposed copy of every weight gradient (12%
+    slower).
+    """
+    return mlp(x, layers, _twin_first, _twin_next).transpose(1, 2)
+
+
+def _leaf(root: nn.Module | TensorDictBase, name: str) -> torch.Tensor:
+    """The tensor named ``name`` (``net.0.weight``) in a module or a TensorDict mirroring it."""
+    path = tuple(name.split("."))
+    if isinstance(root, TensorDictBase):
+        return root.get(path)
+    return functools.reduce(getattr, path, root)
+
+
+class _MLPNetwork(nn.Module):
+    """An actor or critic whose computation is ``self.net``, a ``_mlp``."""
+
+    net: nn.Sequential
+
+    def layer_names(self) -> list[tuple[str, str]]:
+        """The MLP's ``(weight, bias)`` names in forward order (ReLU between the layers, none
+        after)."""
+        return linear_layer_names(self.net, "net")
+
+    def layers(self, params: TensorDictBase | None = None) -> Layers:
+        """The MLP's ``(weight, bias)`` tensors in forward order: this network's own, or the
+        entries of ``params``, a TensorDict that mirrors it (a loss's parameters, their target
+        copy, the twin critics stacked)."""
+        root = self if params is None else params
+        return [(_leaf(root, weight), _leaf(root, bias)) for weight, bias in self.layer_names()]
+
+
+class Actor(_MLPNetwork):
     """Deterministic policy ``mu(s) = max_action * tanh(MLP(s))``."""
 
     def __init__(self, obs_dim: int, action_dim: int, max_action: float, hidden=(400, 300)):
@@ -52,16 +136,14 @@ class Actor(nn.Module):
         self.register_buffer("max_action", torch.as_tensor(float(max_action)))
 
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
-        return self.max_action * torch.tanh(self.net(observation))
+        return self.functional(self.layers(), observation)
 
-    def layer_names(self) -> list[tuple[str, str]]:
-        """The MLP's ``(weight, bias)`` names in forward order (ReLU between the layers, none
-        after): how code that runs this actor on other copies of its parameters (the target
-        network, ``dyne_torchrl.lean_update``) finds them."""
-        return linear_layer_names(self.net, "net")
+    def functional(self, layers: Layers, observation: torch.Tensor) -> torch.Tensor:
+        """``mu(s)`` with the MLP's weights ``layers`` (:meth:`layers`)."""
+        return self.max_action * torch.tanh(mlp(observation, layers))
 
 
-class Critic(nn.Module):
+class Critic(_MLPNetwork):
     """``Q(s, a)`` or, with ``plan_step=True``, the DynE critic ``Q(s, w, i)`` (eq. 4)."""
 
     def __init__(self, obs_dim: int, action_dim: int, plan_step: bool = False, hidden=(400, 300)):
@@ -73,14 +155,59 @@ class Critic(nn.Module):
         self.net = _mlp(obs_dim + self.repeat * action_part, 1, tuple(hidden))
 
     def forward(self, observation, action, plan_step=None) -> torch.Tensor:
-        if self.plan_step:
-            action = torch.cat([action, plan_step.to(action.dtype)], dim=-1)
-        repeated = action.repeat(*([1] * (action.dim() - 1)), self.repeat)
-        return self.net(torch.cat([observation, repeated], dim=-1))
+        return self.functional(self.layers(), observation, action, plan_step)
 
-    def layer_names(self) -> list[tuple[str, str]]:
-        """The MLP's ``(weight, bias)`` names in forward order, as :meth:`Actor.layer_names`."""
-        return linear_layer_names(self.net, "net")
+    def input(self, observation, action, plan_step=None) -> torch.Tensor:
+        """``[s, (a, i) repeated]``: the reference's critic input, built in one copy."""
+        part = [action, plan_step.to(action.dtype)] if self.plan_step else [action]
+        return torch.cat([observation, *(part * self.repeat)], dim=-1)
+
+    def functional(self, layers: Layers, observation, action, plan_step=None) -> torch.Tensor:
+        """``Q(s, a)`` (``Q(s, w, i)``) with the MLP's weights ``layers`` (:meth:`layers`)."""
+        return mlp(self.input(observation, action, plan_step), layers)
+
+    def twin_functional(self, layers: Layers, observation, action, plan_step=None) -> torch.Tensor:
+        """Stacked copies of this critic at once (``layers``: each weight ``[copies, out, in]``,
+        as TorchRL's ``TD3Loss`` stacks its twins): ``[copies, B, 1]`` (:func:`twin_mlp`)."""
+        return twin_mlp(self.input(observation, action, plan_step), layers)
+
+
+class PlanStart(nn.Module):
+    """Tags a policy output as the first step of a new plan (``i = 0``), for the DynE critic."""
+
+    def forward(self, observation: torch.Tensor) -> torch.Tensor:
+        return torch.zeros(*observation.shape[:-1], 1, dtype=torch.long, device=observation.device)
+
+
+# Modules that only route tensors between TensorDict entries, or tag the plan start.
+_PLUMBING = (TensorDictModule, TensorDictSequential, nn.ModuleList, PlanStart)
+
+
+def functional_network(network: nn.Module) -> tuple[tuple[str, ...], Actor | Critic]:
+    """The :class:`Actor` or :class:`Critic` that is all ``network`` computes (TensorDict
+    plumbing and the plan-start tag may wrap it), and its key path in ``network``'s parameters.
+
+    Anything else, with or without parameters (a pixel encoder, an observation normalizer), or
+    a network without one, is refused (:class:`UnsupportedNetworkError`): its functional forward
+    would not be the network's.
+    """
+    found = [(name, m) for name, m in network.named_modules() if isinstance(m, _MLPNetwork)]
+    if len(found) != 1:
+        raise UnsupportedNetworkError(
+            f"{type(network).__name__} holds {len(found)} Actor/Critic networks of "
+            "dyne_torchrl.modules.agents; a functional forward needs exactly one."
+        )
+    name, core = found[0]
+    inside = {id(m) for m in core.modules()}
+    for other, module in network.named_modules():
+        if id(module) not in inside and not isinstance(module, _PLUMBING):
+            raise UnsupportedNetworkError(
+                f"The functional forward computes the {type(core).__name__} of "
+                "dyne_torchrl.modules.agents alone, but the network also holds a "
+                f"{type(module).__name__} ({other!r})."
+            )
+    core.layer_names()  # refuses an MLP with other layers
+    return (tuple(name.split(".")) if name else ()), core
 
 
 class PixelEncoder(nn.Module):

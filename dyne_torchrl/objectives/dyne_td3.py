@@ -23,7 +23,8 @@ the reference the fast one is held to (``tests/test_update_equivalence.py``), is
   cuts it short: later rewards are masked, a termination stops bootstrapping, a time-limit
   truncation bootstraps (it is not terminal) from the state reached, with a fresh plan.
 - :class:`DynETD3Loss` is TorchRL's ``TD3Loss`` on those entries: its TD(0) estimator raises gamma
-  to ``steps_to_next_obs``, and the target policy's output is tagged with plan step 0, so both the
+  to ``steps_to_next_obs``, and the target policy's output is tagged with plan step 0
+  (:class:`~dyne_torchrl.modules.agents.PlanStart`), so both the
   bootstrap ``Q'(s', w', 0)`` of eq. 4 and the actor loss ``-Q_1(s, pi(s), 0)`` of eq. 5 hold.
 """
 
@@ -31,11 +32,11 @@ from __future__ import annotations
 
 import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
-from torch import nn
 from torchrl.objectives import TD3Loss, ValueEstimators
 from torchrl.objectives.utils import distance_loss
 
 from dyne_torchrl.data.plan_returns import STEPS_TO_NEXT_OBS
+from dyne_torchrl.modules.agents import PlanStart
 
 
 def target_noise(action: torch.Tensor, std: float, clip: float) -> torch.Tensor:
@@ -76,13 +77,6 @@ def critic_loss(q: torch.Tensor, target: torch.Tensor, loss_function: str = "l2"
 def actor_loss(first_critic_q: torch.Tensor) -> torch.Tensor:
     """Eq. 5: ``-E[Q_1(s, pi(s), 0)]``, the first critic at the policy's latent, plan step 0."""
     return -first_critic_q.mean()
-
-
-class PlanStart(nn.Module):
-    """Tags a policy output as the first step of a new plan (``i = 0``)."""
-
-    def forward(self, observation: torch.Tensor) -> torch.Tensor:
-        return torch.zeros(*observation.shape[:-1], 1, dtype=torch.long, device=observation.device)
 
 
 class DynETD3Loss(TD3Loss):
@@ -133,7 +127,6 @@ class DynETD3Loss(TD3Loss):
 __all__ = [
     "STEPS_TO_NEXT_OBS",
     "DynETD3Loss",
-    "PlanStart",
     "actor_loss",
     "critic_loss",
     "plan_target",

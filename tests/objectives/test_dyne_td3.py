@@ -130,7 +130,7 @@ def test_actor_loss_is_eq5_at_plan_step_zero():
 def test_one_update_changes_actor_and_critic():
     from torchrl.objectives import SoftUpdate
 
-    from dyne_torchrl.builders import make_update
+    from dyne_torchrl.agents.td3 import make_update
     from dyne_torchrl.modules.agents import make_critic
 
     actor = make_actor(3, 2, 2.0, action_key="latent_action", hidden=(16,))

@@ -11,7 +11,8 @@ from omegaconf import OmegaConf
 from test_dyne_td3_script import TINY_EMBEDDING
 from torchrl.objectives import SACLoss
 
-from dyne_torchrl.builders import make_latent_env, make_sac
+from dyne_torchrl.agents.dyne_sac import make_sac
+from dyne_torchrl.builders import make_latent_env
 from dyne_torchrl.checkpoint import read_eval_log
 from dyne_torchrl.modules.action_embedding import ActionDecoder
 from dyne_torchrl.results import read_run
@@ -50,7 +51,8 @@ def test_a_tiny_run_counts_raw_steps_and_resumes(tmp_path):
     score = _run([*common, "total_steps=400"], run_dir)
     history = read_eval_log(run_dir)
     assert [step for step, _ in history] == [0, 200, 400]
-    assert score == pytest.approx(sum(value for _, value in history) / 3)
+    # The score starts after the 100-step warm-up: the evaluations of 200 and 400.
+    assert score == pytest.approx(sum(value for _, value in history[1:]) / 2)
     assert all(-100 < value < 0 for _, value in history)  # returns of real 100-step episodes
     state = torch.load(run_dir / "checkpoint" / "state.pt", weights_only=True)
     # 25 latent steps (100 raw) a batch; the first batch is the random warm-up, then

@@ -63,7 +63,7 @@ def test_tiny_runs_train_and_evaluate(overrides, tmp_path, cache_dir):
     final = _script().run(cfg, tmp_path)
     history = read_eval_log(tmp_path)
     assert [step for step, _ in history] == [0, 100, 200]
-    assert np.mean([value for _, value in history]) == pytest.approx(final)  # the score
+    assert np.mean([value for _, value in history[1:]]) == pytest.approx(final)  # step 0 apart
     assert -400 < final < 0  # a real return of the task, not a placeholder
     scalars = tmp_path / "logs"
     logged = {p.name for p in scalars.rglob("*.csv")}

@@ -41,7 +41,7 @@ def test_a_tiny_study_runs_and_maximizes_the_score(tmp_path):
     assert len(trials) == 3
     scores, params = [], []
     for trial in trials:
-        scores.append(np.mean([value for _, value in read_eval_log(trial)]))
+        scores.append(np.mean([value for step, value in read_eval_log(trial) if step > 0]))
         overrides = yaml.safe_load((trial / ".hydra" / "overrides.yaml").read_text())
         params.append(dict(item.split("=", 1) for item in overrides if item.startswith("iso")))
     for chosen in params:

@@ -15,7 +15,8 @@ from PIL import Image
 from test_dyne_td3_script import ROOT, TINY_AGENT, _config, _script
 from torchrl.envs.utils import check_env_specs
 
-from dyne_torchrl.builders import check_agent, make_agent, make_rl_env
+from dyne_torchrl.agents import check_agent, make_agent
+from dyne_torchrl.builders import make_replay_buffer, make_rl_env
 from dyne_torchrl.checkpoint import read_eval_log
 from dyne_torchrl.embedding import pixels, stages
 from dyne_torchrl.modules.state_action import StateEncoder
@@ -73,7 +74,8 @@ def test_pixel_td3_sees_uint8_pixels_through_trained_encoders():
     pixels = env.observation_spec["pixels"]
     assert pixels.shape == (2, 12, 32, 32) and pixels.dtype == torch.uint8
     check_env_specs(env)
-    agent = make_agent(cfg, env)
+    cpu = torch.device("cpu")
+    agent = make_agent(cfg, env, make_replay_buffer(cfg, cpu), cpu)
     assert agent.stored_keys[:2] == ("pixels", "action")
     batch = env.rollout(3, agent.exploration_policy)
     # The conv encoders of the actor and of each critic get gradients from their own loss.
@@ -132,7 +134,7 @@ def test_tiny_pixel_runs(agent, extra, tmp_path, cache_dir, monkeypatch):
     history = read_eval_log(tmp_path / "run")
     assert [step for step, _ in history] == [0, 100, 200]
     assert all(math.isfinite(value) and -400 < value < 0 for _, value in history)
-    assert np.mean([value for _, value in history]) == pytest.approx(final)  # the score
+    assert np.mean([value for _, value in history[1:]]) == pytest.approx(final)  # the score
     if "video=true" in extra:  # the video env observes through the encoder too
         import imageio.v3 as iio
 

@@ -137,17 +137,20 @@ class FakeMultirun:
         calls.append((args, cwd, env))
         self.args, self.returncode, self.fail = args, None, fail
         overrides = dict(arg.split("=", 1) for arg in args[3:])
+        draws = overrides.get("embedding.decoder_seed")
         for iso in overrides.get("iso", "none").split(","):
-            for seed in overrides["seed"].split(","):
-                write_run(
-                    Path(overrides["hydra.sweep.dir"]),
-                    overrides["env"],
-                    overrides["agent"],
-                    int(seed),
-                    [-50.0, -20.0 - int(seed)],
-                    kind=None if iso == "none" else iso,
-                    target=overrides.get("iso.target", "decoder"),
-                )
+            for draw in [None] if draws is None else map(int, draws.split(",")):
+                for seed in overrides["seed"].split(","):
+                    write_run(
+                        Path(overrides["hydra.sweep.dir"]),
+                        overrides["env"],
+                        overrides["agent"],
+                        int(seed),
+                        [-50.0, -20.0 - int(seed) - (draw or 0)],
+                        kind=None if iso == "none" else iso,
+                        target=overrides.get("iso.target", "decoder"),
+                        decoder_seed=draw,
+                    )
 
     def wait(self):
         self.returncode = int(self.fail)
@@ -175,6 +178,29 @@ def test_runs_the_multiruns_then_plots(tmp_path, capsys):
         assert f"| {variant} | -20.5 [-21.0, -20.0] (n=2) |" in table  # seeds' -20, -21 at 1000
     assert (tmp_path / "figure5.png").stat().st_size > 0
     assert table in capsys.readouterr().out
+
+
+def test_null_draws_add_their_multirun_and_their_table(tmp_path, capsys):
+    _reproduce().main(["--figure", "4", "--null-draws", "3", "--dry-run", "--out", str(tmp_path)])
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[:2] == _expected(tmp_path, FIG4, QUICK)
+    assert lines[2] == (
+        "python sota_scripts/dyne_td3.py -m env=reacher_vertical agent=dyne_td3 iso=none "
+        "embedding.decoder_seed=1,2,3 "
+        "'hydra.sweep.subdir=seed${seed}_dseed${embedding.decoder_seed}' "
+        "seed=0,1,2 total_steps=25000 eval_every=1000 "
+        f"hydra.sweep.dir={tmp_path}/reacher_vertical-dyne_td3-null"
+    )
+    calls = []
+    _reproduce().main(
+        ["--figure", "4", "--seeds", "2", "--null-draws", "2", "--out", str(tmp_path / "run")],
+        start=functools.partial(FakeMultirun, calls, False),
+    )
+    assert len(calls) == 3
+    table = (tmp_path / "run" / "figure4.md").read_text()
+    assert "## Against the decoder-noise null" in table
+    assert "Null: 3 draws per seed." in table  # DynE-TD3's own run and 2 redraws
+    assert "| DynE-TD3 (null) | -22.0 [" in table  # seeds' means of -21, -22 and -22, -23
 
 
 def test_a_failed_multirun_stops_before_the_next(tmp_path):

@@ -1,0 +1,55 @@
+"""Regenerate the marked tables of markdown files from the curves files they name.
+
+    python sota_scripts/tables.py                    # every marked table under docs/
+    python sota_scripts/tables.py docs/RESULTS.md
+    python sota_scripts/tables.py --check            # exit 1 if any table would change
+
+A table is marked ``<!-- table:NAME kind=... source=... -->`` ... ``<!-- /table:NAME -->`` and
+computed from the committed curves files it names (written by ``plot.py --export``); the kinds
+and their options: :mod:`dyne_torchrl.report`. For example, after
+
+    python sota_scripts/plot.py /work/runs/null26 --export docs/curves/vertical_50k.csv \\
+        --revision aa6f8c3
+
+a markdown file with the two lines
+
+    <!-- table:vertical_null kind=null source=curves/vertical_50k.csv reps=2000 -->
+    <!-- /table:vertical_null -->
+
+gets the null table between them from this command.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from dyne_torchrl.anchors import AnchorError
+from dyne_torchrl.report import update_tables
+from dyne_torchrl.results import ResultsError
+
+DOCS = Path(__file__).resolve().parents[1] / "docs"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument(
+        "files", nargs="*", type=Path, help="markdown files (default: every one under docs/)"
+    )
+    parser.add_argument(
+        "--check", action="store_true", help="change nothing; exit 1 if a table would change"
+    )
+    args = parser.parse_args(argv)
+    files = args.files or sorted(DOCS.rglob("*.md"))
+    try:
+        changed = update_tables(files, check=args.check)
+    except (AnchorError, ResultsError) as err:
+        raise SystemExit(f"error: {err}") from err
+    for path in changed:
+        print(f"{'differs' if args.check else 'updated'}: {path}")
+    if args.check and changed:
+        raise SystemExit(1)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,153 @@
+"""The marked tables of markdown files (``dyne_torchrl.report``, ``sota_scripts/tables.py``): every
+table in docs/ is what its committed curves files make, and the machinery on synthetic runs."""
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+from test_results import write_run
+
+from dyne_torchrl.report import (
+    TABLE_OPTIONS,
+    marked_tables,
+    marker_options,
+    regenerate,
+    update_tables,
+)
+from dyne_torchrl.results import (
+    ResultsError,
+    find_runs,
+    learning_curves,
+    markdown_table,
+    shifted,
+    write_curves,
+)
+from dyne_torchrl.statistics import null_table, statistics_table
+
+ROOT = Path(__file__).resolve().parents[1]
+REPS = 200
+
+
+def test_every_marked_table_in_docs_is_what_its_curves_files_make():
+    for path in sorted((ROOT / "docs").rglob("*.md")):
+        text = path.read_text()
+        assert regenerate(text, path.parent) == text, (
+            f"{path}: a marked table differs from what its curves files make; run "
+            "python sota_scripts/tables.py and commit the result (or the curves file)."
+        )
+
+
+@pytest.fixture
+def doc(tmp_path):
+    """A markdown file with a table of each kind over a committed curves file of 3 seeds."""
+    for seed in range(3):
+        write_run(tmp_path / "runs", "reacher_vertical", "td3", seed, [-90.0, -20.0 - seed])
+        for draw in (None, 1, 2):
+            last = -12.0 - seed + (draw or 0) / 2
+            write_run(
+                tmp_path / "runs", "reacher_vertical", "dyne_td3", seed, [-50.0, last],
+                decoder_seed=draw,
+            )  # fmt: skip
+        write_run(
+            tmp_path / "runs", "reacher_vertical", "dyne_td3", seed, [-40.0, -9.0], kind="iso"
+        )
+    write_curves(find_runs([tmp_path / "runs"]), tmp_path / "docs" / "curves" / "v.csv", "aa6f8c3")
+    path = tmp_path / "docs" / "RESULTS.md"
+    path.write_text(
+        "# Results\n\nProse stays.\n\n"
+        "<!-- table:v_curves kind=curves source=curves/v.csv steps=0,1000 -->\n"
+        "<!-- /table:v_curves -->\n\nMore prose.\n\n"
+        f"<!-- table:v_stats kind=statistics source=curves/v.csv reps={REPS} -->\n"
+        "stale text\n<!-- /table:v_stats -->\n\n"
+        f"<!-- table:v_null kind=null source=curves/v.csv reps={REPS} baseline=DynE-TD3 -->\n"
+        "<!-- /table:v_null -->\n"
+    )
+    return tmp_path, path
+
+
+def test_marked_tables_are_made_from_their_curves_file(doc):
+    root, path = doc
+    assert update_tables([path]) == [path]
+    text = path.read_text()
+    assert marked_tables(text) == ["v_curves", "v_stats", "v_null"]
+    assert text.startswith("# Results\n\nProse stays.\n\n") and "\n\nMore prose.\n\n" in text
+    assert "stale text" not in text
+    runs = find_runs([root / "runs"])  # the same tables as from the run directories
+    source = "From curves/v.csv: 15 runs (code revision aa6f8c3).\n\n"
+    curves = markdown_table(learning_curves(runs), [0, 1000])
+    assert f"kind=curves source=curves/v.csv steps=0,1000 -->\n\n{source}{curves}\n<!--" in text
+    assert f"{source}{statistics_table(runs, reps=REPS)}\n<!-- /table:v_stats -->" in text
+    assert f"{source}{null_table(runs, reps=REPS)}\n<!-- /table:v_null -->" in text
+    # Made again, nothing changes; a number typed over is found and put back.
+    assert update_tables([path], check=True) == []
+    path.write_text(text.replace("| -9.00 [-9.00, -9.00] |", "| -8.00 [-9.00, -9.00] |"))
+    assert update_tables([path], check=True) == [path]
+    assert update_tables([path]) == [path] and path.read_text() == text
+
+
+def test_a_curves_table_can_count_interaction(doc):
+    root, path = doc
+    path.write_text(
+        "<!-- table:c kind=curves source=curves/v.csv steps=1000,401000 interaction=true -->\n"
+        "<!-- /table:c -->\n"
+    )
+    update_tables([path])
+    runs = [shifted(run) for run in find_runs([root / "runs"])]
+    assert markdown_table(learning_curves(runs), [1000, 401000]) in path.read_text()
+    assert "TD3's at 0" in path.read_text()
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ("kind=plot source=a.csv", "kind must be one of curves, statistics, null"),
+        ("kind=curves", "a curves table takes source="),
+        ("kind=statistics source=a.csv interaction=true", "not interaction"),
+        ("kind=null source=a.csv include_baseline=yes", "expected true or false"),
+        ("kind=curves source=a.csv steps=1k", "could not convert"),
+    ],
+)
+def test_a_bad_marker_is_named(options, message):
+    with pytest.raises(ResultsError, match=message):
+        marker_options("t", options)
+
+
+def test_marker_options_are_read_by_kind():
+    options = marker_options("t", "kind=null source=a.csv,b.csv 'baseline=DynE-SAC (α_0=0.05)'")
+    assert options == {"kind": "null", "source": "a.csv,b.csv", "baseline": "DynE-SAC (α_0=0.05)"}
+    options = marker_options("t", "kind=curves source=a.csv steps=1e3,5000 since=1000")
+    assert options["steps"] == [1000, 5000] and options["since"] == 1000
+    assert set(TABLE_OPTIONS["null"]) > set(TABLE_OPTIONS["statistics"])
+
+
+def test_a_missing_curves_file_or_closing_marker_names_the_markdown_file(tmp_path):
+    path = tmp_path / "a.md"
+    path.write_text("<!-- table:t kind=curves source=gone.csv -->\n<!-- /table:t -->\n")
+    with pytest.raises(ResultsError, match=f"{path}: Cannot read the curves file"):
+        update_tables([path])
+    path.write_text("<!-- table:t kind=curves source=gone.csv -->\n<!-- /table:u -->\n")
+    with pytest.raises(ResultsError, match=f"{path}: table t: no closing"):
+        update_tables([path])
+
+
+def _tables_script():
+    spec = importlib.util.spec_from_file_location(
+        "tables_script", ROOT / "sota_scripts" / "tables.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_tables_script(doc, capsys):
+    _, path = doc
+    script = _tables_script()
+    with pytest.raises(SystemExit) as stopped:
+        script.main([str(path), "--check"])
+    assert stopped.value.code == 1 and f"differs: {path}" in capsys.readouterr().out
+    script.main([str(path)])
+    assert f"updated: {path}" in capsys.readouterr().out
+    script.main([str(path), "--check"])  # nothing differs: no exit
+    path.write_text("<!-- table:t kind=curves -->\n<!-- /table:t -->\n")
+    with pytest.raises(SystemExit, match="takes source="):
+        script.main([str(path)])
