@@ -21,7 +21,8 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import TransformedEnv
 
 from dyne_torchrl.agents import LATENT_AGENTS
-from dyne_torchrl.config import LoggerSchema, choices, observation_problems, raise_problems
+from dyne_torchrl.config.checks import observation_problems, raise_problems
+from dyne_torchrl.config.schema import LoggerSchema, choices
 from dyne_torchrl.embedding import (
     EmbeddingConfig,
     PixelEmbeddingConfig,
@@ -49,7 +50,7 @@ def resolve_device(name: str) -> torch.device:
 
 def check_observation(cfg: DictConfig, agent: str | None = None) -> str:
     """Checks that ``env``, ``obs`` and ``embedding`` fit (and ``agent``, if given): the rules
-    of :func:`~dyne_torchrl.config.observation_problems`; returns ``obs``."""
+    of :func:`~dyne_torchrl.config.checks.observation_problems`; returns ``obs``."""
     raise_problems(observation_problems(cfg, agent))
     return cfg.obs.name
 

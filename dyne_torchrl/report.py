@@ -1,9 +1,10 @@
 """The documents a set of runs makes: curves, tables and statistics, and the tables in docs/.
 
 :func:`summarize` writes what ``sota_scripts/plot.py`` and ``reproduce.py`` make of runs: their
-learning curves and table (:mod:`dyne_torchrl.results`) beside rliable's aggregate statistics and
-performance profiles (:mod:`dyne_torchrl.statistics`) and, where the runs hold null draws, their
-effects against the decoder-noise null (also :mod:`dyne_torchrl.statistics`).
+learning curves and table (:mod:`dyne_torchrl.curves`, :mod:`dyne_torchrl.curve_table`) beside
+rliable's aggregate statistics and performance profiles (:mod:`dyne_torchrl.aggregates`) and,
+where the runs hold null draws, their effects against the decoder-noise null
+(:mod:`dyne_torchrl.decoder_null`).
 
 A markdown file's generated tables sit between markers that say how to make them::
 
@@ -26,26 +27,15 @@ import shlex
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
+from dyne_torchrl.aggregates import REPS, plot_performance_profiles, statistics_table
 from dyne_torchrl.anchors import Anchor, anchors_for, read_anchors
 from dyne_torchrl.checkpoint import atomic_file
-from dyne_torchrl.results import (
-    DEFAULT_STEPS,
-    ResultsError,
-    Run,
-    learning_curves,
-    load_runs,
-    markdown_table,
-    plot_curves,
-    shifted,
-    truncated,
-)
-from dyne_torchrl.statistics import (
-    REPS,
-    null_table,
-    plot_performance_profiles,
-    run_score,
-    statistics_table,
-)
+from dyne_torchrl.curve_table import DEFAULT_STEPS, markdown_table
+from dyne_torchrl.curves import learning_curves, plot_curves
+from dyne_torchrl.decoder_null import null_table
+from dyne_torchrl.runs import Run, load_runs, shifted, truncated
+from dyne_torchrl.scores import run_score
+from dyne_torchrl.variants import ResultsError
 
 #: The x-axis label of curves whose DynE runs start after their embedding's random steps.
 INTERACTION_LABEL = "environment steps, the embedding's random steps included"
@@ -58,7 +48,7 @@ INTERACTION_NOTE = (
 
 
 def windowed(runs: Sequence[Run], until: int | None, since: int | None) -> list[Run]:
-    """The runs' evaluations from ``since`` to ``until`` (:func:`~dyne_torchrl.results.truncated`),
+    """The runs' evaluations from ``since`` to ``until`` (:func:`~dyne_torchrl.runs.truncated`),
     runs with none left out; an error if no run has one."""
     if until is None and since is None:
         return list(runs)
@@ -106,9 +96,9 @@ def summarize(
     tabulate them in ``<out_dir>/<name>.md``; return the curves' PNG and the table's path.
 
     The table holds the curves at ``steps``, rliable's aggregate statistics against
-    ``baseline`` (:mod:`dyne_torchrl.statistics`, ``reps`` bootstrap resamples, default its
+    ``baseline`` (:mod:`dyne_torchrl.aggregates`, ``reps`` bootstrap resamples, default its
     ``REPS``) and, where the runs hold null draws of ``baseline``, their effects against that
-    null (:func:`~dyne_torchrl.statistics.null_table`). ``until``: only the evaluations at or
+    null (:func:`~dyne_torchrl.decoder_null.null_table`). ``until``: only the evaluations at or
     before that step count, so that runs of different lengths compare over a common span;
     ``since``: only those at or after it (a late window's score, less noisy than the last
     evaluation). ``include_untrained``: score every evaluation, step 0 included (the tables

@@ -99,7 +99,10 @@ def check_resume(cfg: DictConfig, run_dir: Path) -> bool:
     naming each key with both values) and its files must match their checksums.
     """
     run_dir = Path(run_dir)
-    checkpoint.refuse_overwrite(run_dir, cfg.resume)
+    try:
+        checkpoint.refuse_overwrite(run_dir, cfg.resume)
+    except FileExistsError as error:  # bad input like the rest: its message, exit status 2
+        raise ConfigError(str(error)) from error
     if not cfg.resume:
         return False
     if checkpoint.checkpoint_dir(run_dir) is None:
@@ -230,7 +233,7 @@ class CheckpointedRun:
     def score(self) -> float:
         """The run's score: its mean evaluation return over the evaluations after learning
         began (steps past ``agent.init_random_steps``; step 0, the untrained policy through
-        the run's decoder, is no learning), as ``dyne_torchrl.statistics.run_score``; NaN
+        the run's decoder, is no learning), as ``dyne_torchrl.scores.run_score``; NaN
         before the first of them."""
         learning = [
             value for step, value in self.history if step > self.cfg.agent.init_random_steps

@@ -14,11 +14,12 @@ STEP on (the score of a late window, e.g. ``--since 250001 --until 300000``). Wr
 ``<name>.png`` (mean and 95% percentile bootstrap over seeds, one panel per environment) and
 ``<name>.md`` (the table at ``--steps``, then rliable's IQM, mean and P(X > ``--baseline``) of
 each variant's score, its mean return after learning begins, with the step-0 return apart, and the
-effects against the baseline's null where there are null draws; see :mod:`dyne_torchrl.statistics`
-and its null_table) and ``<name>-profiles.png`` (performance profiles) into ``--out``
-(default: the first sweep directory), and prints the table. ``--include-step0`` scores every
-evaluation, step 0 included, as the tables before issue 26; ``--interaction`` puts the
-embedding's random steps on the x-axis (DynE curves start at 400k, TD3's at 0).
+effects against the baseline's null where there are null draws; see
+:mod:`dyne_torchrl.aggregates` and :mod:`dyne_torchrl.decoder_null`) and ``<name>-profiles.png``
+(performance profiles) into ``--out`` (default: the first sweep directory), and prints the table.
+``--include-step0`` scores every evaluation, step 0 included, as the tables before issue 26;
+``--interaction`` puts the embedding's random steps on the x-axis (DynE curves start at 400k,
+TD3's at 0).
 ``--anchors FILE`` (repeatable) draws and tabulates published curves beside the runs of their
 task, e.g. ``docs/anchors/td3_fujimoto2018.csv`` (TD3's own HalfCheetah and Hopper curves; the
 format: :mod:`dyne_torchrl.anchors`). ``--export FILE`` also writes the runs' curves to a curves
@@ -33,8 +34,10 @@ import argparse
 from pathlib import Path
 
 from dyne_torchrl.anchors import AnchorError, read_anchors
+from dyne_torchrl.curve_table import DEFAULT_STEPS
 from dyne_torchrl.report import summarize
-from dyne_torchrl.results import DEFAULT_STEPS, ResultsError, load_runs, write_curves
+from dyne_torchrl.runs import load_runs, write_curves
+from dyne_torchrl.variants import ResultsError
 
 
 def step(text: str) -> int:

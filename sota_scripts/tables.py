@@ -26,7 +26,7 @@ from pathlib import Path
 
 from dyne_torchrl.anchors import AnchorError
 from dyne_torchrl.report import update_tables
-from dyne_torchrl.results import ResultsError
+from dyne_torchrl.variants import ResultsError
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 

@@ -3,11 +3,13 @@
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from dyne_torchrl.anchors import AnchorError, anchors_for, read_anchors
 
-TD3_PAPER = Path(__file__).resolve().parents[1] / "docs" / "anchors" / "td3_fujimoto2018.csv"
+ANCHORS = Path(__file__).resolve().parents[1] / "docs" / "anchors"
+TD3_PAPER = ANCHORS / "td3_fujimoto2018.csv"
 
 
 def test_an_anchor_file_reads_as_one_sorted_curve_per_task_and_label(anchor_file):
@@ -32,6 +34,27 @@ def test_the_td3_paper_anchors_are_its_published_figures():
     # The TD3 repository's learning_curves at 200k (index 40): mean and sample std of 10 seeds.
     assert anchors["halfcheetah"].at(200_000)[1:] == pytest.approx((6833.1, 719.5))
     assert anchors["hopper"].at(200_000)[1:] == pytest.approx((2441.1, 786.5))
+
+
+def test_the_tianshou_anchors_are_its_published_seeds():
+    """Tianshou's 10-seed TD3 (current settings) on the v3 tasks: the anchor's mean and sample
+    std are those of the per-seed file beside it, and the figures issue 28 quotes."""
+    anchors = {a.env: a for a in read_anchors(ANCHORS / "td3_tianshou2021.csv")}
+    rows = np.loadtxt(ANCHORS / "td3_tianshou2021_seeds.csv", delimiter=",", skiprows=1,
+                      usecols=(2, 3, 4))  # fmt: skip
+    envs = np.loadtxt(ANCHORS / "td3_tianshou2021_seeds.csv", delimiter=",", skiprows=1,
+                      usecols=0, dtype=str)  # fmt: skip
+    for env, anchor in anchors.items():
+        assert anchor.seeds == 10 and anchor.steps[-1] == 1_250_000
+        mine = rows[envs == env]
+        for step, mean, std in zip(anchor.steps, anchor.mean, anchor.std, strict=True):
+            seeds = mine[mine[:, 0] == step, 2]
+            assert len(seeds) == 10
+            assert mean == pytest.approx(seeds.mean(), abs=1e-4)
+            assert std == pytest.approx(seeds.std(ddof=1), abs=1e-4)
+    hopper = anchors["hopper"]
+    assert [round(hopper.at(s)[1]) for s in (100_000, 200_000, 300_000)] == [597, 887, 1583]
+    assert round(anchors["halfcheetah"].at(200_000)[1]) == 6721
 
 
 @pytest.mark.parametrize(

@@ -22,7 +22,19 @@ LAYERS = [
     {"config", "training", "run_loop"},  # the typed settings; the loop's pieces and checkpoints
     {"agents"},  # one module per agent kind: its builder, runtime object and update
     {"builders"},  # the assembly the agents share (embedding, envs, collector, logger)
-    {"anchors", "results", "statistics", "report"},  # documents from finished runs
+    # documents from finished runs: published curves, variant names, runs and curves files,
+    # learning curves and their table, scores, rliable aggregates, the decoder-noise null, report
+    {
+        "anchors",
+        "variants",
+        "runs",
+        "curves",
+        "curve_table",
+        "scores",
+        "aggregates",
+        "decoder_null",
+        "report",
+    },
     {"__init__"},
 ]
 LAYER = {part: index for index, parts in enumerate(LAYERS) for part in parts}

@@ -1,11 +1,10 @@
-"""Effects against the decoder-noise null (``dyne_torchrl.statistics``) on hand-computed cases."""
+"""Effects against the decoder-noise null (``dyne_torchrl.decoder_null``) on hand-computed cases."""
 
 import numpy as np
 import pytest
 from test_results import write_run
 
-from dyne_torchrl.results import find_runs
-from dyne_torchrl.statistics import (
+from dyne_torchrl.decoder_null import (
     compare_with_null,
     effect,
     effect_interval,
@@ -17,6 +16,7 @@ from dyne_torchrl.statistics import (
     rank_test,
     spread_sentence,
 )
+from dyne_torchrl.runs import find_runs
 
 REPS = 2000
 

@@ -7,6 +7,10 @@ from pathlib import Path
 import pytest
 from test_results import write_run
 
+from dyne_torchrl.aggregates import statistics_table
+from dyne_torchrl.curve_table import markdown_table
+from dyne_torchrl.curves import learning_curves
+from dyne_torchrl.decoder_null import null_table
 from dyne_torchrl.report import (
     TABLE_OPTIONS,
     marked_tables,
@@ -14,15 +18,8 @@ from dyne_torchrl.report import (
     regenerate,
     update_tables,
 )
-from dyne_torchrl.results import (
-    ResultsError,
-    find_runs,
-    learning_curves,
-    markdown_table,
-    shifted,
-    write_curves,
-)
-from dyne_torchrl.statistics import null_table, statistics_table
+from dyne_torchrl.runs import find_runs, shifted, write_curves
+from dyne_torchrl.variants import ResultsError
 
 ROOT = Path(__file__).resolve().parents[1]
 REPS = 200

@@ -1,4 +1,5 @@
-"""Results of sweeps (``dyne_torchrl.results``, ``sota_scripts/plot.py``) on synthetic runs."""
+"""Results of sweeps (``dyne_torchrl.variants``, ``runs``, ``curves``, ``curve_table``,
+``sota_scripts/plot.py``) on synthetic runs."""
 
 import importlib.util
 import re
@@ -11,28 +12,27 @@ from omegaconf import OmegaConf
 
 from dyne_torchrl.anchors import read_anchors
 from dyne_torchrl.checkpoint import write_eval_log
+from dyne_torchrl.curve_table import few_seeds_caveat, markdown_table
+from dyne_torchrl.curves import bootstrap_ci, learning_curves, step_label
 from dyne_torchrl.report import summarize
-from dyne_torchrl.results import (
+from dyne_torchrl.runs import (
     CURVE_COLUMNS,
-    VARIANTS,
-    ResultsError,
-    bootstrap_ci,
     embedding_steps,
-    env_title,
-    few_seeds_caveat,
     find_runs,
-    learning_curves,
     load_runs,
-    markdown_table,
-    null_variant,
     read_curves,
     run_label,
     shifted,
-    step_label,
     truncated,
+    write_curves,
+)
+from dyne_torchrl.variants import (
+    VARIANTS,
+    ResultsError,
+    env_title,
+    null_variant,
     variant_name,
     variant_sort_key,
-    write_curves,
 )
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,28 +1,26 @@
-"""rliable's aggregates of run scores (``dyne_torchrl.statistics``) against hand-computed cases,
-and the variant names that keep runs at other weights apart."""
+"""Run scores and rliable's aggregates of them (``dyne_torchrl.scores``,
+``dyne_torchrl.aggregates``) against hand-computed cases, and the variant names that keep runs at
+other weights apart."""
 
 import numpy as np
 import pytest
 from test_results import write_run
 
-from dyne_torchrl.results import (
-    ResultsError,
-    find_runs,
-    truncated,
-    variant_name,
-    variant_sort_key,
-)
-from dyne_torchrl.statistics import (
-    final_return,
+from dyne_torchrl.aggregates import (
     interval_estimates,
-    learning_score,
     paired_difference,
     probability_of_improvement,
+    statistics_table,
+)
+from dyne_torchrl.runs import find_runs, truncated
+from dyne_torchrl.scores import (
+    final_return,
+    learning_score,
     run_score,
     scores_by_variant,
-    statistics_table,
     step0_return,
 )
+from dyne_torchrl.variants import ResultsError, variant_name, variant_sort_key
 
 REPS = 300
 

@@ -23,7 +23,7 @@ from dyne_torchrl.agents.dyne_sac import DynESACAgent, make_dyne_sac_agent
 from dyne_torchrl.agents.dyne_td3 import make_dyne_td3_agent
 from dyne_torchrl.agents.pixel_td3 import make_pixel_td3_agent
 from dyne_torchrl.agents.td3 import TD3Agent, make_td3_agent
-from dyne_torchrl.config import ConfigError, observation_problems, raise_problems
+from dyne_torchrl.config.checks import ConfigError, observation_problems, raise_problems
 
 BUILDERS = {
     "td3": make_td3_agent,

@@ -19,7 +19,7 @@ from torchrl.envs import EnvBase
 from torchrl.modules import MLP, NormalParamExtractor, ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import SACLoss, SoftUpdate, ValueEstimators
 
-from dyne_torchrl.config import SacAgentSchema, choices
+from dyne_torchrl.config.schema import SacAgentSchema, choices
 from dyne_torchrl.envs.action_sequence import DISCOUNTED_REWARD, RAW_STEPS
 
 

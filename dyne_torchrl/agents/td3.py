@@ -24,7 +24,7 @@ from torchrl.envs import EnvBase
 from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 
-from dyne_torchrl.config import AgentSchema, choices
+from dyne_torchrl.config.schema import AgentSchema, choices
 from dyne_torchrl.data.plan_returns import PlanReturns
 from dyne_torchrl.data.replay import ReplaySampler
 from dyne_torchrl.lean_update import LeanTD3Update, UnsupportedNetworkError, require_cuda

@@ -14,8 +14,9 @@ from torchrl.objectives import SACLoss
 from dyne_torchrl.agents.dyne_sac import make_sac
 from dyne_torchrl.builders import make_latent_env
 from dyne_torchrl.checkpoint import read_eval_log
+from dyne_torchrl.config import ConfigError
 from dyne_torchrl.modules.action_embedding import ActionDecoder
-from dyne_torchrl.results import read_run
+from dyne_torchrl.runs import read_run
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = [
@@ -63,7 +64,7 @@ def test_a_tiny_run_counts_raw_steps_and_resumes(tmp_path):
     assert [step for step, _ in read_eval_log(run_dir)] == [0, 200, 400, 600]
     state = torch.load(run_dir / "checkpoint" / "state.pt", weights_only=True)
     assert (state["steps"], state["updates"]) == (600, 125)
-    with pytest.raises(FileExistsError, match="resume=true"):
+    with pytest.raises(ConfigError, match="resume=true"):
         _run([*common, "total_steps=600"], run_dir)
 
 

@@ -12,6 +12,7 @@ from hydra.errors import HydraException
 
 from dyne_torchrl.builders import make_replay_buffer
 from dyne_torchrl.checkpoint import load_checkpoint, read_eval_log
+from dyne_torchrl.config import ConfigError
 from dyne_torchrl.embedding import EmbeddingConfig, train_or_load_embedding
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -104,7 +105,7 @@ def test_unknown_config_values_list_the_options():
 def test_existing_run_is_not_overwritten_without_resume(tmp_path):
     cfg = _config(["agent=td3", *TINY_AGENT, "total_steps=100"])
     _script().run(cfg, tmp_path)
-    with pytest.raises(FileExistsError, match="resume=true"):
+    with pytest.raises(ConfigError, match="resume=true"):
         _script().run(cfg, tmp_path)
 
 

@@ -1,0 +1,292 @@
+"""Runs of sweeps: find them in run directories, read and write them as curves files.
+
+A run is a directory holding ``eval.csv`` (columns ``step,return``, see
+:mod:`dyne_torchrl.checkpoint`) and Hydra's ``.hydra/config.yaml``, from which its variant is read
+(:mod:`dyne_torchrl.variants`); a sweep directory is any tree of runs (a Hydra multirun, or
+several).
+
+A curves file (:func:`write_curves`, :func:`read_curves`) holds the same runs as a small CSV, one
+row per run and evaluation step (:data:`CURVE_COLUMNS`), with the code revision the runs came from:
+the committed source of the tables in ``docs/`` (:mod:`dyne_torchrl.report`).
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import yaml
+from omegaconf import OmegaConf
+
+from dyne_torchrl.checkpoint import EVAL_LOG, read_eval_log
+from dyne_torchrl.variants import ResultsError, env_order, variant_name, variant_sort_key
+
+#: The columns of a curves file, in order (:func:`write_curves`).
+CURVE_COLUMNS = (
+    "env",
+    "variant",
+    "seed",
+    "decoder_seed",
+    "revision",
+    "embedding_steps",
+    "learning_starts",
+    "step",
+    "return",
+)
+
+
+@dataclass(frozen=True)
+class Run:
+    """One run's evaluation curve and the variant it belongs to.
+
+    ``decoder_seed``: the run's ``embedding.decoder_seed`` (None: the seed's own decoder).
+    ``embedding_steps``: the random env steps its embedding's dataset took before RL (0 for TD3;
+    None where its config does not say). ``learning_starts``: the raw step after which its agent
+    updates (``agent.init_random_steps``): evaluations at or before it are of an untrained actor.
+    ``revision``: the code revision it ran from, where a curves file records it ("" otherwise).
+    """
+
+    path: Path
+    env: str
+    variant: str
+    seed: int
+    steps: np.ndarray
+    returns: np.ndarray
+    decoder_seed: int | None = None
+    embedding_steps: int | None = 0
+    learning_starts: int = 0
+    revision: str = ""
+
+
+def read_run(eval_file: Path) -> Run:
+    """The run whose ``eval.csv`` is ``eval_file``, with its variant from ``.hydra/config.yaml``."""
+    run_dir = eval_file.parent
+    config_file = run_dir / ".hydra" / "config.yaml"
+    if not config_file.is_file():
+        raise ResultsError(
+            f"{eval_file} has no {config_file.relative_to(run_dir)} beside it, so its variant "
+            "is unknown. Point the plot at Hydra run directories."
+        )
+    try:
+        config = OmegaConf.load(config_file)
+    except (OSError, yaml.YAMLError) as err:
+        raise ResultsError(f"{config_file} cannot be read ({err}).") from err
+
+    def get(key: str, default=None):
+        # Only the keys needed: others (e.g. cache_dir) interpolate Hydra's runtime, absent here.
+        return OmegaConf.select(config, key, default=default)
+
+    env, agent, seed = get("env.name"), get("agent.name"), get("seed")
+    if env is None or agent is None or seed is None:
+        raise ResultsError(
+            f"{config_file} has no env.name, agent.name or seed: it is not a dyne_td3.py run."
+        )
+    decoder_seed = get("embedding.decoder_seed")
+    decoder_seed = None if decoder_seed is None else int(decoder_seed)
+    coeffs = {
+        stage: float(value)
+        for stage in ("decoder", "encoder")
+        if (value := get(f"iso.{stage}_coeff")) is not None
+    }
+    variant = variant_name(
+        agent,
+        get("iso.kind"),
+        get("iso.target", "decoder"),
+        coeffs,
+        get("iso.reduction", "mean"),
+        sac={"alpha_init": get("agent.alpha_init", 1.0), "target": get("agent.target")},
+        decoder_seed=decoder_seed,
+    )
+    try:
+        history = np.array(read_eval_log(run_dir), dtype=float).reshape(-1, 2)
+    except (KeyError, TypeError, ValueError, csv.Error) as err:
+        raise ResultsError(
+            f"{eval_file} is corrupt ({type(err).__name__}: {err}); expected rows of "
+            "step,return under that header. Remove that run or run it again."
+        ) from err
+    if not len(history) or (np.diff(history[:, 0]) <= 0).any():
+        raise ResultsError(
+            f"{eval_file} is corrupt: it has no rows, or its steps do not increase. Remove that "
+            "run or run it again."
+        )
+    return Run(
+        run_dir,
+        env,
+        variant,
+        int(seed),
+        history[:, 0].astype(int),
+        history[:, 1],
+        decoder_seed=decoder_seed,
+        embedding_steps=0 if agent == "td3" else embedding_steps(get),
+        learning_starts=int(get("agent.init_random_steps", 0)),
+    )
+
+
+def embedding_steps(get) -> int | None:
+    """The random env steps of an embedding's dataset, from a run's config (``get(key)``):
+    ``dataset_size`` windows, one every ``stride`` (default ``k``) steps: 100k windows of k = 4
+    took 400k steps. Exact where the windows fill whole rounds of the batched data envs, as 10k,
+    25k and 100k windows of the 100-step reacher tasks do; otherwise the last round's surplus and
+    the steps an early episode end drops are not counted. None if the config does not say."""
+    size, k = get("embedding.dataset_size"), get("embedding.k")
+    if size is None or k is None:
+        return None
+    return int(size) * int(get("embedding.stride") or k)
+
+
+def shifted(run: Run) -> Run:
+    """``run`` against the env steps it used in all: its embedding's random steps first, so
+    that a DynE curve starts at 400k and TD3's at 0 (interaction counted)."""
+    if run.embedding_steps is None:
+        raise ResultsError(
+            f"{run.path} ({run_label(run)}) does not say how many random steps its "
+            "embedding took (no embedding.dataset_size or embedding.k in its config)."
+        )
+    return replace(run, steps=run.steps + run.embedding_steps)
+
+
+def truncated(run: Run, until: int | None = None, since: int | None = None) -> Run:
+    """``run`` with its evaluations at or after step ``since`` and at or before ``until`` only
+    (``None``: no bound)."""
+    keep = np.ones(len(run.steps), dtype=bool)
+    if until is not None:
+        keep &= run.steps <= until
+    if since is not None:
+        keep &= run.steps >= since
+    return replace(run, steps=run.steps[keep], returns=run.returns[keep])
+
+
+def run_label(run: Run) -> str:
+    """How errors and tables name a run: ``DynE-TD3 (null) seed 3, decoder seed 2``."""
+    draw = "" if run.decoder_seed is None else f", decoder seed {run.decoder_seed}"
+    return f"{run.variant} seed {run.seed}{draw}"
+
+
+def find_runs(sweep_dirs: Iterable[str | os.PathLike]) -> list[Run]:
+    """Every run under the sweep directories; one run per environment, variant, seed and
+    decoder seed."""
+    sweep_dirs = [Path(d) for d in sweep_dirs]
+    for sweep_dir in sweep_dirs:
+        if not sweep_dir.is_dir():
+            raise ResultsError(f"{sweep_dir} is not a directory.")
+    # A set: a sweep directory given together with its parent must not count its runs twice.
+    files = sorted({f.resolve() for d in sweep_dirs for f in d.rglob(EVAL_LOG)})
+    if not files:
+        raise ResultsError(f"No runs found: no {EVAL_LOG} under {', '.join(map(str, sweep_dirs))}.")
+    return counted_once([read_run(eval_file) for eval_file in files])
+
+
+def counted_once(runs: Sequence[Run]) -> list[Run]:
+    """``runs``, refused if two are the same environment, variant, seed and decoder seed."""
+    seen = {}
+    for run in runs:
+        key = (run.env, run.variant, run.seed, run.decoder_seed)
+        if key in seen:
+            raise ResultsError(
+                f"{seen[key]} and {run.path} are both {run_label(run)} on {run.env}; a run must "
+                "be counted once. Plot the sweeps that hold them separately."
+            )
+        seen[key] = run.path
+    return list(runs)
+
+
+def write_curves(runs: Sequence[Run], path: str | os.PathLike, revision: str = "") -> Path:
+    """Write ``runs`` as a curves file (:data:`CURVE_COLUMNS`, one row per run and evaluation
+    step, in table order); ``revision`` names the code of the runs that do not record one."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    missing = [run_label(run) for run in runs if not (run.revision or revision)]
+    if missing:
+        raise ResultsError(
+            f"No code revision for {', '.join(missing)}: a run directory does not record it; "
+            "name the commit the runs came from (--revision)."
+        )
+    with open(path, "w", newline="") as handle:
+        writer = csv.writer(handle, lineterminator="\n")
+        writer.writerow(CURVE_COLUMNS)
+        for run in sorted(runs, key=_file_order):
+            fixed = [
+                run.env,
+                run.variant,
+                run.seed,
+                "" if run.decoder_seed is None else run.decoder_seed,
+                run.revision or revision,
+                "" if run.embedding_steps is None else run.embedding_steps,
+                run.learning_starts,
+            ]
+            # repr of a float (csv writes it) reads back to the same float: tables regenerate.
+            writer.writerows(
+                [*fixed, int(s), float(r)] for s, r in zip(run.steps, run.returns, strict=True)
+            )
+    return path
+
+
+def _file_order(run: Run) -> tuple:
+    draw = -1 if run.decoder_seed is None else run.decoder_seed
+    return (env_order(run.env), variant_sort_key(run.variant), run.seed, draw)
+
+
+def read_curves(path: str | os.PathLike) -> list[Run]:
+    """The runs of a curves file (:func:`write_curves`), in its order."""
+    path = Path(path)
+    try:
+        with open(path, newline="") as handle:
+            reader = csv.DictReader(handle)
+            if tuple(reader.fieldnames or ()) != CURVE_COLUMNS:
+                raise ResultsError(
+                    f"{path} is not a curves file: its header is not {','.join(CURVE_COLUMNS)}."
+                )
+            rows = list(enumerate(reader, start=2))
+    except OSError as err:
+        raise ResultsError(f"Cannot read the curves file {path} ({err}).") from err
+    groups: dict[tuple, list[tuple[int, float]]] = {}
+    for line, row in rows:
+        try:
+            key = (
+                row["env"],
+                row["variant"],
+                int(row["seed"]),
+                None if row["decoder_seed"] == "" else int(row["decoder_seed"]),
+                row["revision"],
+                None if row["embedding_steps"] == "" else int(row["embedding_steps"]),
+                int(row["learning_starts"]),
+            )
+            point = (int(row["step"]), float(row["return"]))
+        except (TypeError, ValueError) as err:
+            raise ResultsError(f"{path}, line {line}: not a curves row ({err}).") from err
+        groups.setdefault(key, []).append(point)
+    runs = []
+    for (env, variant, seed, draw, revision, embedded, starts), points in groups.items():
+        steps, returns = (np.array(column) for column in zip(*points, strict=True))
+        if (np.diff(steps) <= 0).any():
+            raise ResultsError(f"{path}: the steps of {variant} seed {seed} do not increase.")
+        runs.append(
+            Run(
+                path,
+                env,
+                variant,
+                seed,
+                steps.astype(int),
+                returns.astype(float),
+                decoder_seed=draw,
+                embedding_steps=embedded,
+                learning_starts=starts,
+                revision=revision,
+            )
+        )
+    if not runs:
+        raise ResultsError(f"{path} has a header but no rows.")
+    return counted_once(runs)
+
+
+def load_runs(sources: Iterable[str | os.PathLike]) -> list[Run]:
+    """The runs of ``sources``: curves files (``.csv``) and sweep directories, each run once."""
+    sources = [Path(source) for source in sources]
+    files = [source for source in sources if source.suffix == ".csv"]
+    dirs = [source for source in sources if source.suffix != ".csv"]
+    runs = [run for file in files for run in read_curves(file)]
+    return counted_once(runs + (find_runs(dirs) if dirs or not files else []))
