@@ -16,4 +16,5 @@ batch_size: 128
 lr: 1e-4                    # Adam (amsgrad for the encoder), both stages
 alpha: 1e-4                 # KL weight
 hidden: 400
+embed_dim: null             # latent size; null: the action dimension (DynE), up to k x A
 layers: 1                   # hidden layers after the input layer, e_a and f

@@ -199,6 +199,7 @@ def _settings_schema(name: str, config_class: type, group_option: str, renamed: 
 
 _POSITIVE = {
     "k",
+    "embed_dim",
     "dataset_size",
     "stride",
     "data_envs",

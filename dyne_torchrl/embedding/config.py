@@ -237,11 +237,15 @@ class EmbeddingConfig(ActionEmbeddingSettings):
         encoder_epochs: encoder training length.
         alpha: KL weight of eq. 2.
         predictor_state: ``"reference"`` (whitened row 0, a constant) or ``"real"`` (s_t).
+        embed_dim: the latent size of e_a and d_a; None is DynE's, the action dimension (a k x A
+            sequence compressed to A numbers); up to ``k * action_dim``, no compression. In the
+            encoder's key only when set, so the keys of earlier artifacts hold.
     """
 
     encoder_epochs: int = 50
     alpha: float = 1e-4
     predictor_state: str = "reference"
+    embed_dim: int | None = None
 
     def data_key(self) -> dict[str, Any]:
         return window_dataset_key(self.task, **self._dataset_settings())
@@ -257,6 +261,8 @@ class EmbeddingConfig(ActionEmbeddingSettings):
     def encoder_key(self) -> dict[str, Any]:
         """What determines e_a and f: the data, their own settings, iso on the encoder."""
         encoder = {name: getattr(self, name) for name in ENCODER_SETTINGS}
+        if self.embed_dim is not None:  # absent by default: the earlier keys hold
+            encoder["embed_dim"] = self.embed_dim
         return self._encoder_stage_key("encoder", encoder)
 
     def decoder_key(self) -> dict[str, Any]:

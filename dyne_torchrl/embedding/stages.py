@@ -78,7 +78,7 @@ def encoder_stage(
 ) -> tuple[ActionEncoder, DynamicsPredictor, Stage]:
     """e_a and f, untrained, with eq. 1-2 (and eq. 8 when iso targets the encoder)."""
     encoder = ActionEncoder(
-        data.action_dim, config.k, hidden=config.hidden, layers=config.layers
+        data.action_dim, config.k, config.embed_dim, hidden=config.hidden, layers=config.layers
     ).to(device)
     predictor = DynamicsPredictor(
         data.state_dim, encoder.embed_dim, hidden=config.hidden, layers=config.layers

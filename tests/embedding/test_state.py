@@ -337,3 +337,21 @@ def test_a_decoder_seed_redraws_the_decoder_alone(cache, trained):
     assert first.decoder_draw_seed() not in (replace(TINY, seed=1).decoder_draw_seed(), 0, 1)
     again = train_or_load_embedding(replace(TINY, **BRIEF, decoder_seed=1), cache)
     assert again.decoder_dir == runs[1].decoder_dir  # cached under its own key
+
+
+def test_the_latent_size_is_a_setting_that_keeps_the_default_keys(cache):
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
+        default = EmbeddingConfig.from_hydra(compose(config_name="config"))
+        wide = EmbeddingConfig.from_hydra(
+            compose(config_name="config", overrides=["embedding.embed_dim=8"])
+        )
+    assert default.embed_dim is None and wide.embed_dim == 8
+    assert config_hash(default.encoder_key()) == "bd367ff5a9cda711"  # as at 91e22b9
+    assert wide.encoder_key()["encoder"]["embed_dim"] == 8
+    assert wide.data_key() == default.data_key()
+    # k x A = 4 x 2 on ReacherVertical: a latent of 8 compresses nothing.
+    embedding = train_or_load_embedding(replace(TINY, **BRIEF, embed_dim=8), cache)
+    assert embedding.decoder.embed_dim == 8 and embedding.decoder.latent_mean.shape == (8,)
+    latent = torch.zeros(3, 8)
+    decoded = embedding.decoder(TensorDict({"latent_action": latent}, [3]))
+    assert decoded["action_sequence"].shape == (3, 4, 2)
