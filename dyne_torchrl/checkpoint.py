@@ -134,16 +134,17 @@ def read_manifest(run_dir: Path) -> dict[str, Any]:
     return manifest
 
 
-def record_final_evaluation(run_dir: Path, step: int, value: float) -> None:
-    """Record the evaluation of a run that ended at ``step``, between two checkpoints, without
-    moving its checkpoint: a longer ``total_steps`` later continues from that checkpoint, where
-    the same run with the longer budget from the start also went on, and drops this record."""
+def record_final_evaluation(run_dir: Path, history: list[tuple[int, float]]) -> None:
+    """Record the last evaluation of ``history``, that of a run that ended between two
+    checkpoints, without moving its checkpoint: a longer ``total_steps`` later continues from
+    that checkpoint, where the same run with the longer budget from the start also went on, and
+    drops this record. ``eval.csv`` gets the whole ``history``."""
     path = checkpoint_dir(Path(run_dir))
     manifest = read_manifest(run_dir)
+    step, value = history[-1]
     manifest["final_evaluation"] = [int(step), float(value)]
     _write_manifest(path, manifest)
-    state_history = torch.load(path / "state.pt", weights_only=True)["eval_history"]
-    write_eval_log(run_dir, [*state_history, (step, value)])
+    write_eval_log(run_dir, history)
 
 
 def verify_checkpoint(run_dir: Path) -> dict[str, Any]:

@@ -215,7 +215,7 @@ class CheckpointedRun:
             return self._checkpoint()
         value = self._evaluate(steps)
         self.history.append((steps, value))
-        checkpoint.record_final_evaluation(self.run_dir, steps, value)
+        checkpoint.record_final_evaluation(self.run_dir, self.history)
         self.logger.log_scalar("eval/return", value, step=steps)
         return value
 

@@ -18,7 +18,6 @@ The raw-pixel TD3 baseline puts a :class:`PixelEncoder` in front of the same net
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable
 
 import torch
@@ -101,12 +100,9 @@ def twin_mlp(x: torch.Tensor, layers: Layers) -> torch.Tensor:
     return mlp(x, layers, _twin_first, _twin_next).transpose(1, 2)
 
 
-def _leaf(root: nn.Module | TensorDictBase, name: str) -> torch.Tensor:
-    """The tensor named ``name`` (``net.0.weight``) in a module or a TensorDict mirroring it."""
-    path = tuple(name.split("."))
-    if isinstance(root, TensorDictBase):
-        return root.get(path)
-    return functools.reduce(getattr, path, root)
+def _leaf(params: TensorDictBase, name: str) -> torch.Tensor:
+    """The entry of ``params`` (a TensorDict mirroring a module) at ``name`` (``net.0.weight``)."""
+    return params.get(tuple(name.split(".")))
 
 
 class _MLPNetwork(nn.Module):
@@ -123,8 +119,9 @@ class _MLPNetwork(nn.Module):
         """The MLP's ``(weight, bias)`` tensors in forward order: this network's own, or the
         entries of ``params``, a TensorDict that mirrors it (a loss's parameters, their target
         copy, the twin critics stacked)."""
-        root = self if params is None else params
-        return [(_leaf(root, weight), _leaf(root, bias)) for weight, bias in self.layer_names()]
+        if params is None:  # every forward: the layers themselves, no walk over their names
+            return [(m.weight, m.bias) for m in self.net if isinstance(m, nn.Linear)]
+        return [(_leaf(params, w), _leaf(params, b)) for w, b in self.layer_names()]
 
 
 class Actor(_MLPNetwork):
