@@ -20,7 +20,7 @@ import torch
 
 from dyne_torchrl.envs import ActionSequenceDecode, make_env
 from dyne_torchrl.modules.action_embedding import ActionDecoder
-from dyne_torchrl.training import configure_torch
+from dyne_torchrl.run_loop import configure_torch
 
 K = 4
 

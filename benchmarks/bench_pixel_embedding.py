@@ -26,7 +26,7 @@ from dyne_torchrl.data.pixel_windows import make_pixel_window_dataset, pixel_dat
 from dyne_torchrl.embedding.fit import total_loss
 from dyne_torchrl.modules.state_action import StateActionDynE
 from dyne_torchrl.objectives.state_action import StateActionDynELoss
-from dyne_torchrl.training import configure_torch
+from dyne_torchrl.run_loop import configure_torch
 
 
 def median_seconds(fn, repeats: int) -> float:

@@ -44,12 +44,12 @@ from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 from dyne_torchrl.agents import make_agent
 from dyne_torchrl.builders import make_replay_buffer, make_rl_env
 from dyne_torchrl.data.windows import make_window_dataset
-from dyne_torchrl.embedding import EmbeddingConfig
+from dyne_torchrl.embedding import StateEmbeddingSettings
 from dyne_torchrl.embedding.fit import fit_step
 from dyne_torchrl.embedding.stages import decoder_stage, encoder_stage
 from dyne_torchrl.modules.action_embedding import ActionDecoder
 from dyne_torchrl.modules.agents import make_actor, make_critic
-from dyne_torchrl.training import configure_torch
+from dyne_torchrl.run_loop import configure_torch
 
 BATCH, OBS, ACT, K, BUFFER = 100, 11, 2, 4, 50_000
 CONF = str(Path(__file__).resolve().parents[1] / "conf")
@@ -204,7 +204,9 @@ def embedding_steps() -> dict:
     rows = {}
     for iso in ("none", "iso", "log", "harmonic"):
         target = "both" if iso != "none" else "decoder"
-        config = EmbeddingConfig.from_hydra(compose_config(f"iso={iso}", f"iso.target={target}"))
+        config = StateEmbeddingSettings.from_hydra(
+            compose_config(f"iso={iso}", f"iso.target={target}")
+        )
         config = dataclasses.replace(config, stats_batches=10)
         encoder, _, stage = encoder_stage(config, data, DEVICE)
         if iso in ("none", "iso"):

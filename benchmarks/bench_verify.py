@@ -1,7 +1,7 @@
 """What verifying a cached artifact costs: its SHA-256 check beside its load, in the same run.
 
 An artifact reused from the cache is checked against the checksums its manifest recorded before
-it is loaded (:func:`dyne_torchrl.artifacts.verify_checksums`). For each artifact below, the
+it is loaded (:func:`dyne_torchrl.cache.verify_checksums`). For each artifact below, the
 median over ``--repeats`` timings of:
 
 - reuse: the call a run makes (``make_*_dataset`` or the decoder's ``build_or_load``), manifest,
@@ -39,8 +39,8 @@ from unittest import mock
 import torch
 from tensordict import TensorDict
 
-from dyne_torchrl import artifacts
-from dyne_torchrl.artifacts import MANIFEST, artifact_path, build_or_load, verify_checksums
+from dyne_torchrl import cache as artifact_cache
+from dyne_torchrl.cache import MANIFEST, artifact_path, build_or_load, verify_checksums
 from dyne_torchrl.data.pixel_windows import (
     make_pixel_window_dataset,
     pixel_window_dataset_key,
@@ -48,7 +48,7 @@ from dyne_torchrl.data.pixel_windows import (
 )
 from dyne_torchrl.data.windows import make_window_dataset, window_dataset_key
 from dyne_torchrl.embedding.artifact import load_decoder_artifact, save_stage
-from dyne_torchrl.embedding.config import EmbeddingConfig
+from dyne_torchrl.embedding.config import StateEmbeddingSettings
 from dyne_torchrl.modules.action_embedding import ActionDecoder
 
 TASK, K, EPISODE_STEPS, IMAGE_SIZE, ACTION_DIM = "reacher_vertical", 4, 100, 64, 2
@@ -94,7 +94,7 @@ def report(name: str, path: Path, reuse: Callable[[], object], repeats: int) -> 
     size = sum(file.stat().st_size for file in artifact_files(path))
 
     def unverified() -> object:
-        with mock.patch.object(artifacts, "verify_checksums", lambda path, manifest: None):
+        with mock.patch.object(artifact_cache, "verify_checksums", lambda path, manifest: None):
             return reuse()
 
     rows = {
@@ -130,7 +130,7 @@ def state_dataset(cache: Path, windows: int, repeats: int) -> None:
 
 
 def decoder_artifact(cache: Path, repeats: int) -> None:
-    config = EmbeddingConfig(task=TASK)
+    config = StateEmbeddingSettings(task=TASK)
     decoder = ActionDecoder(ACTION_DIM, config.k, hidden=config.hidden, layers=config.dec_layers)
     decoder.set_latent_stats(torch.zeros(ACTION_DIM), torch.ones(ACTION_DIM), 3.0)
     key = {"benchmark": "decoder"}

@@ -24,8 +24,8 @@ from dyne_torchrl.agents import LATENT_AGENTS
 from dyne_torchrl.config.checks import observation_problems, raise_problems
 from dyne_torchrl.config.schema import LoggerSchema, choices
 from dyne_torchrl.embedding import (
-    EmbeddingConfig,
-    PixelEmbeddingConfig,
+    PixelEmbeddingSettings,
+    StateEmbeddingSettings,
     embedding_figures,
     train_or_load_embedding,
     train_or_load_pixel_embedding,
@@ -67,14 +67,16 @@ def make_embedding(cfg: DictConfig, agent: str, device: torch.device, run_dir: P
     latent = agent in LATENT_AGENTS
     if cfg.obs.name == "pixels" and agent != "pixel_td3":
         embedding = train_or_load_pixel_embedding(
-            PixelEmbeddingConfig.from_hydra(cfg), cfg.cache_dir, device, run_dir / "renders"
+            PixelEmbeddingSettings.from_hydra(cfg), cfg.cache_dir, device, run_dir / "renders"
         )
         log.info("SA-DynE embedding: %s, decoder: %s", embedding.model_dir, embedding.decoder_dir)
         decoder = frozen(embedding.decoder) if latent else None
         geometry = embedding_figures(embedding.geometry) if latent else {}
         return decoder, embedding.model.state_encoder, geometry
     if latent:
-        embedding = train_or_load_embedding(EmbeddingConfig.from_hydra(cfg), cfg.cache_dir, device)
+        embedding = train_or_load_embedding(
+            StateEmbeddingSettings.from_hydra(cfg), cfg.cache_dir, device
+        )
         return frozen(embedding.decoder), None, embedding_figures(embedding.geometry)
     return None, None, {}
 

@@ -23,6 +23,7 @@ continues from that checkpoint, as the longer run would have.
 from __future__ import annotations
 
 import logging
+import os
 import sys
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
@@ -34,7 +35,7 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 from tensordict import TensorDictBase
 
 from dyne_torchrl import checkpoint
-from dyne_torchrl.artifacts import ArtifactError
+from dyne_torchrl.cache import ArtifactError
 from dyne_torchrl.config import ConfigError
 
 log = logging.getLogger(__name__)
@@ -43,6 +44,21 @@ RESUME_FREE_KEYS = ("total_steps", "resume", "device", "logger", "video", "cache
 """Top-level settings a resume may change (a key or a group): how long the run goes on, where it
 runs and what it writes. ``device``: a CUDA run resumed on a CPU is the same run, not the same
 digits. Every other setting changes the run, and a resume with another value is refused."""
+
+
+def configure_torch() -> None:
+    """Process-wide settings the scripts run with.
+
+    Denormal floats appear in late training (tiny gradients in Adam's moments, weights decaying
+    toward zero) and are up to 100x slower on x86 CPUs: a TD3 update went from 8 ms to 80 ms, a
+    decoder epoch from 4 s to 90 s. Flushing them to zero changes results by less than 1e-38.
+    """
+    torch.set_flush_denormal(True)
+    if os.environ.get("DYNE_DETERMINISTIC") == "1":
+        # For comparisons that must be repeatable on a GPU (benchmarks/gpu_check.py); cuBLAS
+        # also needs CUBLAS_WORKSPACE_CONFIG=:4096:8 in the environment.
+        torch.backends.cudnn.deterministic = True
+        torch.backends.cudnn.benchmark = False
 
 
 def recorded_config(cfg: DictConfig) -> dict[str, Any]:
@@ -126,7 +142,7 @@ def check_resume(cfg: DictConfig, run_dir: Path) -> bool:
 def exit_on_bad_input() -> Iterator[None]:
     """A script's body: a :class:`ConfigError` (a setting, a resume with other settings), a
     :class:`~dyne_torchrl.checkpoint.CheckpointError` or an
-    :class:`~dyne_torchrl.artifacts.ArtifactError` (a corrupt, missing or mismatched file) ends
+    :class:`~dyne_torchrl.cache.ArtifactError` (a corrupt, missing or mismatched file) ends
     the process with its message on stderr and exit status 2, as the config checks do, instead
     of a traceback."""
     try:

@@ -2,6 +2,12 @@
 
 ``load(name)`` returns a dm_control ``control.Environment``; importing the package also registers
 ``dyne/ReacherVertical-v2``, ``dyne/ReacherTurn-v2`` and ``dyne/ReacherPush-v2`` with gymnasium.
+
+The folder is the project's top-level ``envs/``; it is installed as ``dyne_envs`` (pyproject's
+``package-dir``) because a package named ``envs`` would clash with other projects' ``envs``. It
+imports nothing of TorchRL: ``dyne_torchrl.envs`` adds the TorchRL side (batched envs, pixel and
+frame-stack transforms, the state encoder and action-sequence decoder as env transforms, the
+gymnasium MuJoCo tasks).
 """
 
 from dyne_envs._gl import configure_gl_backend

@@ -24,10 +24,10 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 from tqdm import tqdm
 
-from dyne_torchrl import agents, builders, run_loop, training
+from dyne_torchrl import agents, builders, evaluation, monitoring, run_loop
 from dyne_torchrl.config import check_config
 from dyne_torchrl.envs.action_sequence import RAW_STEPS
-from dyne_torchrl.training import EVAL_SEED
+from dyne_torchrl.evaluation import EVAL_SEED
 
 log = logging.getLogger("dyne_sac")
 
@@ -45,7 +45,7 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
     agents.check_agent(cfg)
     device = builders.resolve_device(cfg.device)
     resume = run_loop.check_resume(cfg, run_dir)
-    training.configure_torch()
+    run_loop.configure_torch()
     decoder, state_encoder, geometry = builders.make_embedding(cfg, "dyne_sac", device, run_dir)
     torch.manual_seed(cfg.seed)  # after the embedding: the same draws, trained or cached
 
@@ -58,11 +58,11 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
     replay_buffer = builders.make_replay_buffer(cfg, device)
     agent = agents.make_agent(cfg, train_env, replay_buffer, device)
     logger = builders.make_logger(cfg, run_dir, f"{cfg.env.name}-dyne_sac-seed{cfg.seed}")
-    training.log_metrics(logger, geometry, 0)
+    monitoring.log_metrics(logger, geometry, 0)
 
     def evaluate(step: int) -> float:
         eval_env.set_seed(EVAL_SEED + step)  # the episodes dyne_td3.py evaluates at this step
-        return training.evaluate(agent.policy, eval_env, eval_steps)
+        return evaluation.evaluate(agent.policy, eval_env, eval_steps)
 
     run = run_loop.CheckpointedRun(
         cfg, run_dir, agent.modules, replay_buffer, evaluate, logger, device, frames=0, updates=0
@@ -87,8 +87,8 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
                     metrics = agent.update(agent.sample())
                     updates += 1
                 metrics = {f"train/{key}": float(value.detach()) for key, value in metrics.items()}
-                training.check_finite(metrics, steps)
-            training.log_metrics(logger, metrics, steps)
+                monitoring.check_finite(metrics, steps)
+            monitoring.log_metrics(logger, metrics, steps)
             progress.update(raw)
             progress.set_postfix(eval_return=f"{run.last_return:.1f}")
             if steps >= stop:
@@ -96,7 +96,7 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
         collector.shutdown(close_env=False)  # the next segment's collector steps the same env
         run.end_segment(steps, frames=frames, updates=updates)
     progress.close()
-    training.close_logger(logger)
+    monitoring.close_logger(logger)
     score = run.score()
     log.info("Final evaluation return %.2f at step %d, score %.2f", run.last_return, steps, score)
     return score

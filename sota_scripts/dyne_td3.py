@@ -25,9 +25,9 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 from tqdm import tqdm
 
-from dyne_torchrl import agents, builders, run_loop, training
+from dyne_torchrl import agents, builders, evaluation, monitoring, run_loop
 from dyne_torchrl.config import check_config, warn_ignored_settings
-from dyne_torchrl.training import EVAL_SEED
+from dyne_torchrl.evaluation import EVAL_SEED
 
 log = logging.getLogger("dyne_td3")
 
@@ -48,7 +48,7 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
     device = builders.resolve_device(cfg.device)
     agent_name = agents.check_agent(cfg)
     resume = run_loop.check_resume(cfg, run_dir)
-    training.configure_torch()
+    run_loop.configure_torch()
     timings = {}
 
     start = time.perf_counter()
@@ -63,11 +63,11 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
     replay_buffer = builders.make_replay_buffer(cfg, device)
     agent = agents.make_agent(cfg, train_env, replay_buffer, device, decoder)
     logger = builders.make_logger(cfg, run_dir, f"{cfg.env.name}-{agent_name}-seed{cfg.seed}")
-    training.log_metrics(logger, geometry, 0)  # beside the returns on a dashboard
+    monitoring.log_metrics(logger, geometry, 0)  # beside the returns on a dashboard
 
     def evaluate(step: int) -> float:  # the same episodes for every run at a step
         eval_env.set_seed(EVAL_SEED + step)
-        return training.evaluate(agent.policy, eval_env, cfg.env.max_episode_steps)
+        return evaluation.evaluate(agent.policy, eval_env, cfg.env.max_episode_steps)
 
     run = run_loop.CheckpointedRun(
         cfg, run_dir, agent.modules, replay_buffer, evaluate, logger, device, updates=0
@@ -76,7 +76,7 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
     steps, updates, warmup = run.steps, run.counters["updates"], cfg.agent.init_random_steps
     progress = tqdm(total=cfg.total_steps, initial=steps, desc=agent_name, unit="step")
     start, start_steps = time.perf_counter(), steps
-    phases = training.PhaseTimer()
+    phases = monitoring.PhaseTimer()
     for stop in run.segments():  # each ends at a checkpoint; a resumed run starts one
         train_env.set_seed(cfg.seed + steps)
         agent.act_randomly(steps < warmup)
@@ -85,7 +85,7 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
             phases.lap("collect")  # env steps and the exploration policy, in the collector
             steps += batch.numel()
             metrics = {}
-            if (episode_return := training.ended_episode_return(batch)) is not None:
+            if (episode_return := evaluation.ended_episode_return(batch)) is not None:
                 metrics["train/episode_reward"] = episode_return
             if steps >= stop:
                 run_loop.end_episodes(batch)  # the checkpoint's cut, before the batch is stored
@@ -101,9 +101,9 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
                 updates += 1
             metrics.update({f"train/{k}": float(v) for k, v in out.items()})  # syncs a GPU
             phases.lap("update")
-            training.check_finite(metrics, steps)
+            monitoring.check_finite(metrics, steps)
             metrics["time/steps_per_s"] = (steps - start_steps) / (time.perf_counter() - start)
-            training.log_metrics(logger, metrics, steps)
+            monitoring.log_metrics(logger, metrics, steps)
             progress.update(batch.numel())
             rate = f"{metrics['time/steps_per_s']:.0f}"
             progress.set_postfix(steps_per_s=rate, eval_return=f"{run.last_return:.1f}")
@@ -118,12 +118,12 @@ def run(cfg: DictConfig, run_dir: Path) -> float:
         timings["time/training_s"] = time.perf_counter() - start
         timings.update({f"time/{phase}_s": value for phase, value in phases.seconds.items()})
     log.info("Wall clock by phase: %s", ", ".join(f"{k[5:]} {v:.1f}" for k, v in timings.items()))
-    training.log_metrics(logger, timings, steps)
+    monitoring.log_metrics(logger, timings, steps)
     if cfg.video:
         video, length = run_dir / "final.mp4", cfg.env.max_episode_steps
         env = rl_env(None, EVAL_SEED, device)
-        training.record_video(agent.policy, env, video, length, logger=logger, step=steps)
-    training.close_logger(logger)
+        evaluation.record_video(agent.policy, env, video, length, logger=logger, step=steps)
+    monitoring.close_logger(logger)
     score = run.score()
     log.info("Final evaluation return %.2f at step %d, score (mean after learning began) %.2f (%s)",
              run.last_return, run.steps, score, run_dir)  # fmt: skip

@@ -20,13 +20,14 @@ from dyne_torchrl import run_loop
 from dyne_torchrl.builders import check_observation, make_logger
 from dyne_torchrl.config import check_config
 from dyne_torchrl.embedding import (
-    EmbeddingConfig,
-    PixelEmbeddingConfig,
+    PixelEmbeddingSettings,
+    StateEmbeddingSettings,
     embedding_figures,
     train_or_load_embedding,
     train_or_load_pixel_embedding,
 )
-from dyne_torchrl.training import close_logger, configure_torch, log_metrics
+from dyne_torchrl.monitoring import close_logger, log_metrics
+from dyne_torchrl.run_loop import configure_torch
 
 logger = logging.getLogger(__name__)
 
@@ -47,7 +48,7 @@ def train(cfg: DictConfig) -> None:
     configure_torch()
     if check_observation(cfg) == "pixels":
         embedding = train_or_load_pixel_embedding(
-            PixelEmbeddingConfig.from_hydra(cfg), cache_dir=cfg.cache_dir, device=cfg.device
+            PixelEmbeddingSettings.from_hydra(cfg), cache_dir=cfg.cache_dir, device=cfg.device
         )
         model = embedding.metrics["model"]
         _log_metrics("SA-DynE (last epoch)", {**model["history"][-1], "seconds": model["seconds"]})
@@ -59,7 +60,7 @@ def train(cfg: DictConfig) -> None:
         logger.info("reconstruction PNGs: %s", where)
     else:
         embedding = train_or_load_embedding(
-            EmbeddingConfig.from_hydra(cfg), cache_dir=cfg.cache_dir, device=cfg.device
+            StateEmbeddingSettings.from_hydra(cfg), cache_dir=cfg.cache_dir, device=cfg.device
         )
         for stage, metrics in embedding.metrics.items():
             _log_metrics(stage, metrics)

@@ -13,13 +13,18 @@ PACKAGE = Path(__file__).resolve().parents[1] / "dyne_torchrl"
 
 #: Lowest first. A part may import its own layer's and lower layers' parts, never a higher one's.
 LAYERS = [
-    {"artifacts", "checkpoint"},  # files: the artifact cache, run checkpoints, atomic writes
+    {"cache", "checkpoint"},  # files: the artifact cache, run checkpoints, atomic writes
     {"modules"},  # networks
     {"envs"},  # TorchRL env glue over the tasks of envs/ (dyne_envs)
     {"data"},  # random-behaviour datasets, plan returns
     {"objectives"},  # the paper's equations as losses
     {"embedding", "lean_update"},  # embedding training; the default TD3 update
-    {"config", "training", "run_loop"},  # the typed settings; the loop's pieces and checkpoints
+    {
+        "config",
+        "evaluation",
+        "monitoring",
+        "run_loop",
+    },  # the typed settings; the loop's pieces and checkpoints
     {"agents"},  # one module per agent kind: its builder, runtime object and update
     {"builders"},  # the assembly the agents share (embedding, envs, collector, logger)
     # documents from finished runs: published curves, variant names, runs and curves files,

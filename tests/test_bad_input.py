@@ -92,7 +92,7 @@ CASES = [
         "-m hydra/sweeper=optuna_nu agent.tau=interval(0.001,2)",
         "agent.tau=2.0 must be <= 1",
     ),
-    # Issue 25: geometry.py, dyne_sac.py and train_embedding.py go through the same checks.
+    # Issue 25: nu_sweep.py, dyne_sac.py and train_embedding.py go through the same checks.
     case("geometry", "kinds=[isoo]", "kinds[0]=isoo is not one of", how="subprocess"),
     case("geometry", "coeffs=[0.01,nan]", "coeffs[1]=nan must be a finite number"),
     case("geometry", "iso=none", "iso.kind=null (iso=none)"),

@@ -22,7 +22,7 @@ def _compose(*overrides, config_name="config"):
         return compose(config_name=config_name, overrides=list(overrides))
 
 
-@pytest.mark.parametrize("config_name", ["config", "train_embedding", "geometry"])
+@pytest.mark.parametrize("config_name", ["config", "train_embedding", "nu_sweep"])
 def test_the_defaults_pass(config_name):
     check_config(_compose("device=cpu", config_name=config_name))
 

@@ -1,5 +1,5 @@
 # SA-DynE from pixels (SPEC §6) and its action decoder (SPEC §3), with the reference's settings.
-# Read by PixelEmbeddingConfig.from_hydra together with env (task, episode length) and
+# Read by PixelEmbeddingSettings.from_hydra together with env (task, episode length) and
 # obs=pixels (image_size, frame_stack). obs=pixels selects it (the group follows obs).
 defaults:
   - base_pixel_embedding  # the typed schema (dyne_torchrl.config)

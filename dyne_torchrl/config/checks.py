@@ -30,7 +30,7 @@ from dyne_torchrl.config.schema import (
     OBSERVATIONS,
     RAW_ACTION_AGENTS,
     ConfigSchema,
-    GeometryJobSchema,
+    NuSweepJobSchema,
     SacConfigSchema,
 )
 
@@ -54,7 +54,7 @@ def _schema_fields(node: Any, root: bool = False) -> dict[str, Any]:
     # A root merged with Hydra's own node loses its type: its keys are those of the jobs.
     return {
         item.name: item
-        for job in (GeometryJobSchema, SacConfigSchema, ConfigSchema)
+        for job in (NuSweepJobSchema, SacConfigSchema, ConfigSchema)
         for item in fields(job)
     }
 
@@ -212,7 +212,7 @@ def _cross_group_problems(cfg: DictConfig, refused: set[str]) -> list[str]:
         )
     if "kinds" in cfg and setting("iso.kind") is None and "iso.kind" not in refused:
         problems.append(
-            "iso.kind=null (iso=none): geometry.py gives each row a kind of `kinds` and takes "
+            "iso.kind=null (iso=none): nu_sweep.py gives each row a kind of `kinds` and takes "
             "the other iso settings from the iso group: pass iso=iso"
         )
     for key in ("cache_dir", "out"):
@@ -224,7 +224,7 @@ def observation_problems(cfg: DictConfig, agent: str | None = None) -> list[str]
     """What keeps ``env``, ``obs`` and ``embedding`` (and ``agent``, if given) from going
     together. Pixels come from the dm_control tasks alone; from pixels, every embedding user
     needs the pixel embedding, and only ``pixel_td3`` (which has no embedding) may run with
-    another. A job without ``obs`` (geometry.py) measures the state embedding."""
+    another. A job without ``obs`` (nu_sweep.py) measures the state embedding."""
     env = OmegaConf.select(cfg, "env.name")
     obs = OmegaConf.select(cfg, "obs.name", default="state")
     embedding = OmegaConf.select(cfg, "embedding.name")

@@ -1,7 +1,7 @@
 """The typed schema of the Hydra config: one dataclass per group, registered in the ConfigStore.
 
 Each YAML option of a group lists its group's schema first in its ``defaults`` (``base_env``,
-``base_agent``, ...), and ``config.yaml`` / ``train_embedding.yaml`` / ``geometry.yaml`` list
+``base_agent``, ...), and ``config.yaml`` / ``train_embedding.yaml`` / ``nu_sweep.yaml`` list
 ``base_config`` (or ``base_embedding_job``). OmegaConf then refuses, while it composes the config
 and before anything runs, a key the schema lacks (a typo) and a value of the wrong type
 (``iso.decoder_coeff=abc``), naming the key. What types cannot say is in each field's metadata
@@ -285,8 +285,8 @@ class SacConfigSchema(EmbeddingJobSchema):
 
 
 @dataclass
-class GeometryJobSchema(_JobSchema):
-    """``geometry.yaml``: the ν sweep of the geometry (each list's items are checked)."""
+class NuSweepJobSchema(_JobSchema):
+    """``nu_sweep.yaml``: the ν sweep of the geometry (each list's items are checked)."""
 
     kinds: list[str] = field(
         default_factory=lambda: ["iso", "log", "harmonic"],
@@ -304,14 +304,14 @@ def register_configs() -> None:
     """Store every schema in Hydra's ConfigStore (idempotent)."""
     from dyne_torchrl.embedding.config import (
         RENAMED_SETTINGS,
-        EmbeddingConfig,
-        PixelEmbeddingConfig,
+        PixelEmbeddingSettings,
+        StateEmbeddingSettings,
     )
 
     store = ConfigStore.instance()
     store.store(name="base_config", node=ConfigSchema)
     store.store(name="base_embedding_job", node=EmbeddingJobSchema)
-    store.store(name="base_geometry_job", node=GeometryJobSchema)
+    store.store(name="base_nu_sweep_job", node=NuSweepJobSchema)
     store.store(name="base_sac_config", node=SacConfigSchema)
     for group, schema in (
         ("env", EnvSchema),
@@ -322,8 +322,8 @@ def register_configs() -> None:
     ):
         store.store(group=group, name=f"base_{group}", node=schema)
     for option, config_class, schema in (
-        ("state", EmbeddingConfig, "state"),
-        ("pixels", PixelEmbeddingConfig, "pixel"),
+        ("state", StateEmbeddingSettings, "state"),
+        ("pixels", PixelEmbeddingSettings, "pixel"),
     ):
         node = _settings_schema(
             f"{schema.title()}EmbeddingSchema", config_class, option, RENAMED_SETTINGS

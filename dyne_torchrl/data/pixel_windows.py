@@ -20,7 +20,7 @@ Windows start every ``stride`` steps (default ``k``: consecutive, non-overlappin
 the reference and in :mod:`dyne_torchrl.data.windows`); ``stride=1`` draws every start from the
 same frames, ``k`` times fewer episodes for the same number of windows.
 
-Datasets are cached as memory-mapped TensorDicts (:mod:`dyne_torchrl.artifacts`), written
+Datasets are cached as memory-mapped TensorDicts (:mod:`dyne_torchrl.cache`), written
 episode batch by episode batch straight into the memory map, so a dataset larger than the RAM
 can be built and trained on.
 """
@@ -38,7 +38,7 @@ from tensordict import TensorDict
 from torchrl.envs.utils import step_mdp
 from tqdm import tqdm
 
-from dyne_torchrl.artifacts import build_or_load
+from dyne_torchrl.cache import build_or_load
 from dyne_torchrl.data.windows import window_dataset_key
 from dyne_torchrl.envs import make_env
 

@@ -13,7 +13,7 @@ pooled over all ``k + 1`` rows of all windows (a zero std replaced by 1). The pr
 whitened real ``s_t``, which is what eq. 1 says once e_s is removed.
 
 Datasets are cached as memory-mapped TensorDicts under a directory keyed by everything that
-determines their content (see :mod:`dyne_torchrl.artifacts`).
+determines their content (see :mod:`dyne_torchrl.cache`).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ import torch
 from tensordict import TensorDict
 from tqdm import tqdm
 
-from dyne_torchrl.artifacts import build_or_load
+from dyne_torchrl.cache import build_or_load
 from dyne_torchrl.envs import GYM_TASKS, make_env
 
 #: Bump when the generation or storage format changes, so that old caches are not reused.

@@ -8,26 +8,26 @@
 - :mod:`~dyne_torchrl.embedding.state` / :mod:`~dyne_torchrl.embedding.pixels`: train, cache and
   reload each embedding (``train_or_load_*``);
 - :mod:`~dyne_torchrl.embedding.artifact`: what an artifact holds, and the decoder artifact
-  both embeddings share; :mod:`~dyne_torchrl.embedding.geometry`: the geometry every encoder and
-  decoder artifact records; :mod:`~dyne_torchrl.embedding.sweep`: its ν sweep;
+  both embeddings share; :mod:`~dyne_torchrl.embedding.diagnostics`: the geometry every encoder and
+  decoder artifact records; :mod:`~dyne_torchrl.embedding.nu_sweep`: its ν sweep;
 - :mod:`~dyne_torchrl.embedding.reuse`: :func:`load_embedding`, the embedding of a run's settings
   (its overrides, as on the scripts' command lines) for code outside the scripts.
 """
 
 from dyne_torchrl.embedding.config import (
     ActionEmbeddingSettings,
-    EmbeddingConfig,
-    PixelEmbeddingConfig,
+    PixelEmbeddingSettings,
+    StateEmbeddingSettings,
 )
-from dyne_torchrl.embedding.geometry import embedding_figures
+from dyne_torchrl.embedding.diagnostics import embedding_figures
 from dyne_torchrl.embedding.pixels import TrainedPixelEmbedding, train_or_load_pixel_embedding
 from dyne_torchrl.embedding.reuse import load_embedding
 from dyne_torchrl.embedding.state import TrainedEmbedding, train_or_load_embedding
 
 __all__ = [
     "ActionEmbeddingSettings",
-    "EmbeddingConfig",
-    "PixelEmbeddingConfig",
+    "PixelEmbeddingSettings",
+    "StateEmbeddingSettings",
     "TrainedEmbedding",
     "TrainedPixelEmbedding",
     "embedding_figures",

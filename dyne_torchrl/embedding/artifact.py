@@ -1,17 +1,15 @@
-"""What an embedding artifact holds, and the decoder artifact both embeddings share.
+"""What an embedding artifact holds: how its networks, settings, metrics and geometry are stored.
 
 An artifact holds the networks' ``<name>.pt`` state dicts, ``config.yaml`` (the settings),
-``metrics.json`` (training figures) and ``geometry.json`` (:mod:`dyne_torchrl.embedding.geometry`).
-The artifact itself (its key, manifest, checksums and atomic publication) is
-:mod:`dyne_torchrl.artifacts`'. :func:`cached_decoder` is the decoder stage (eq. 3, 10) as an
-artifact: DynE's and SA-DynE's decoders differ only in the encoder and windows they get.
+``metrics.json`` (training figures) and ``geometry.json``
+(:mod:`dyne_torchrl.embedding.diagnostics`). The artifact itself (its key, manifest, checksums
+and atomic publication) is :mod:`dyne_torchrl.cache`'s; the stage that trains the shared decoder
+artifact is :func:`dyne_torchrl.embedding.stages.cached_decoder`.
 """
 
 from __future__ import annotations
 
 import json
-import os
-import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict
 from pathlib import Path
@@ -20,12 +18,8 @@ from typing import Any
 import torch
 from omegaconf import OmegaConf
 
-from dyne_torchrl.artifacts import build_or_load
-from dyne_torchrl.data.windows import WindowDataset
-from dyne_torchrl.embedding import stages
 from dyne_torchrl.embedding.config import ActionEmbeddingSettings
-from dyne_torchrl.embedding.fit import forked_rng
-from dyne_torchrl.modules.action_embedding import ActionDecoder, ActionEncoder
+from dyne_torchrl.modules.action_embedding import ActionDecoder
 
 #: The file of an encoder or decoder artifact that holds its geometry.
 GEOMETRY = "geometry.json"
@@ -74,33 +68,3 @@ def load_decoder_artifact(
     ).to(device)
     load_state(decoder, path / "decoder.pt", device)
     return decoder, read_metrics(path), path
-
-
-def cached_decoder(
-    cache_dir: str | os.PathLike,
-    kind: str,
-    config: ActionEmbeddingSettings,
-    encoder: ActionEncoder,
-    windows: Callable[[], WindowDataset],
-    measure: Callable[[ActionDecoder], dict[str, Any]],
-    device: torch.device,
-) -> tuple[ActionDecoder, dict[str, Any], Path, dict[str, Any]]:
-    """d_a for the frozen ``encoder``: the artifact ``kind`` keyed by ``config.decoder_key()``,
-    read back or trained on ``windows()`` (called only then) and stored with ``measure``'s
-    geometry. Returns the decoder, its metrics, its directory and its geometry."""
-
-    def build(path: Path) -> dict[str, Any]:
-        data = windows()
-        start = time.perf_counter()
-        with forked_rng(device):  # the geometry draws too: the caller's stream stays the same
-            decoder, metrics = stages.train_decoder(config, encoder, data, device)
-            metrics["seconds"] = time.perf_counter() - start
-            save_stage(path, config, metrics, decoder=decoder)
-            write_geometry(path, measure(decoder))
-        return {"action_dim": decoder.action_dim, "embed_dim": decoder.embed_dim}
-
-    def load(path: Path, manifest: dict[str, Any]):
-        return load_decoder_artifact(path, manifest, config, device)
-
-    decoder, metrics, path = build_or_load(cache_dir, kind, config.decoder_key(), build, load)
-    return decoder, metrics, path, read_geometry(path, lambda: measure(decoder))

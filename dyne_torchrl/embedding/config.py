@@ -3,8 +3,8 @@
 :class:`ActionEmbeddingSettings` holds what the state embedding (DynE, SPEC §2) and the pixel one
 (SA-DynE, SPEC §6) have in common: the task and its random-behaviour dataset, the encoder stage's
 batching, the action decoder stage (d_a, eq. 3, SPEC §3) and the isometric regularizer (eq. 8 on
-the encoder mean, eq. 10 on the decoder). :class:`EmbeddingConfig` and
-:class:`PixelEmbeddingConfig` add their encoder stage. Each field is declared once; the Hydra
+the encoder mean, eq. 10 on the decoder). :class:`StateEmbeddingSettings` and
+:class:`PixelEmbeddingSettings` add their encoder stage. Each field is declared once; the Hydra
 schema of ``conf/embedding`` is derived from these classes (``dyne_torchrl.config``).
 
 Each stage's cache key (``*_key``) lists the settings that determine it, so the encoder key
@@ -230,7 +230,7 @@ class ActionEmbeddingSettings:
 
 
 @dataclass(frozen=True, kw_only=True)
-class EmbeddingConfig(ActionEmbeddingSettings):
+class StateEmbeddingSettings(ActionEmbeddingSettings):
     """DynE from states (SPEC §2): e_a and the dynamics predictor f, then d_a.
 
     Attributes (beyond :class:`ActionEmbeddingSettings`'):
@@ -271,7 +271,7 @@ class EmbeddingConfig(ActionEmbeddingSettings):
 
 
 @dataclass(frozen=True, kw_only=True)
-class PixelEmbeddingConfig(ActionEmbeddingSettings):
+class PixelEmbeddingSettings(ActionEmbeddingSettings):
     """SA-DynE from pixels (SPEC §6): e_s, e_a and the frame predictor, then d_a.
 
     Attributes (beyond :class:`ActionEmbeddingSettings`'):
@@ -300,7 +300,7 @@ class PixelEmbeddingConfig(ActionEmbeddingSettings):
     render_windows: int = 8
 
     @classmethod
-    def from_hydra(cls, cfg: DictConfig) -> PixelEmbeddingConfig:
+    def from_hydra(cls, cfg: DictConfig) -> PixelEmbeddingSettings:
         """Reads the ``env``, ``obs``, ``embedding`` (``pixels``), ``iso`` groups and ``seed``."""
         return cls(
             image_size=cfg.obs.image_size, frame_stack=cfg.obs.frame_stack, **hydra_settings(cfg)

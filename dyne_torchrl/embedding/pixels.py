@@ -7,7 +7,7 @@ e_a's mean, eq. 8, when configured) -> action decoder d_a against the frozen e_a
 decoder stage the state embedding uses (:func:`~dyne_torchrl.embedding.stages.train_decoder`) on
 the dataset's action sequences (eq. 3, plus eq. 10 when configured).
 
-Each stage is an artifact of :mod:`dyne_torchrl.artifacts` keyed by the settings that determine
+Each stage is an artifact of :mod:`dyne_torchrl.cache` keyed by the settings that determine
 it. After every epoch a PNG of reconstructions is written (one row per fixed window: the input
 stack, the target frames at t+k, the predicted frames), by default into the artifact's
 ``renders/`` folder, so a person can watch training and keep the record with the model.
@@ -28,15 +28,15 @@ from typing import Any
 import torch
 from tensordict import TensorDict
 
-from dyne_torchrl.artifacts import ArtifactError, artifact_path, build_or_load
+from dyne_torchrl.cache import ArtifactError, artifact_path, build_or_load
 from dyne_torchrl.checkpoint import atomic_save, restore_rng, rng_state
 from dyne_torchrl.data.pixel_windows import PixelWindowDataset
 from dyne_torchrl.data.windows import WindowDataset
 from dyne_torchrl.embedding import stages
-from dyne_torchrl.embedding.artifact import cached_decoder, load_state, read_metrics, save_stage
-from dyne_torchrl.embedding.config import ACTION_BOUND, PixelEmbeddingConfig
+from dyne_torchrl.embedding.artifact import load_state, read_metrics, save_stage
+from dyne_torchrl.embedding.config import ACTION_BOUND, PixelEmbeddingSettings
+from dyne_torchrl.embedding.diagnostics import decoder_geometry, encoder_geometry
 from dyne_torchrl.embedding.fit import Stage, WindowBatches, fit, forked_rng
-from dyne_torchrl.embedding.geometry import decoder_geometry, encoder_geometry
 from dyne_torchrl.modules.action_embedding import ActionDecoder
 from dyne_torchrl.modules.state_action import StateActionDynE
 from dyne_torchrl.objectives.state_action import StateActionDynELoss, sawtooth_kl_schedule
@@ -67,7 +67,7 @@ def save_reconstructions(file: Path, batch: TensorDict, logits: torch.Tensor) ->
     Image.fromarray(reconstruction_grid(batch, logits).numpy()).save(file)
 
 
-def make_model(config: PixelEmbeddingConfig, action_dim: int) -> StateActionDynE:
+def make_model(config: PixelEmbeddingSettings, action_dim: int) -> StateActionDynE:
     """SA-DynE's networks (e_s, e_a, frame predictor) for ``config``, untrained."""
     return StateActionDynE(
         action_dim,
@@ -126,7 +126,7 @@ def load_progress(file: Path, model, optimizer) -> list[dict[str, float]]:
 
 
 def train_state_action_dyne(
-    config: PixelEmbeddingConfig,
+    config: PixelEmbeddingSettings,
     data: PixelWindowDataset,
     device: torch.device,
     render_dir: Path | None = None,
@@ -219,13 +219,13 @@ class TrainedPixelEmbedding:
         metrics: ``"model"``: the per-epoch history and the training ``seconds``;
             ``"decoder"``: the decoder's last-epoch means and ``seconds``.
         geometry: ``"encoder"`` (e_a's mean) and ``"decoder"`` (d_a), as the state embedding
-            records them (:mod:`dyne_torchrl.embedding.geometry`), the decoder's without a
+            records them (:mod:`dyne_torchrl.embedding.diagnostics`), the decoder's without a
             ``nu_d = 0`` comparison (that would train a second pixel decoder).
     """
 
     model: StateActionDynE
     decoder: ActionDecoder
-    config: PixelEmbeddingConfig
+    config: PixelEmbeddingSettings
     model_dir: Path
     decoder_dir: Path
     metrics: dict[str, Any]
@@ -233,7 +233,7 @@ class TrainedPixelEmbedding:
 
 
 def train_or_load_pixel_embedding(
-    config: PixelEmbeddingConfig,
+    config: PixelEmbeddingSettings,
     cache_dir: str | os.PathLike,
     device: str | torch.device = "cpu",
     render_dir: str | os.PathLike | None = None,
@@ -297,7 +297,7 @@ def train_or_load_pixel_embedding(
         # d_a only sees action sequences: the pixels are never read.
         return WindowDataset(data().action_windows(), TensorDict())
 
-    decoder, decoder_metrics, decoder_dir, geometry = cached_decoder(
+    decoder, decoder_metrics, decoder_dir, geometry = stages.cached_decoder(
         cache_dir, "sa_dyne_decoder", config, encoder, decoder_windows, measure, device
     )
     model.requires_grad_(False)

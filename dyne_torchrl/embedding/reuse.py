@@ -14,7 +14,7 @@ from pathlib import Path
 import torch
 from hydra import compose, initialize_config_dir
 
-from dyne_torchrl.embedding.config import EmbeddingConfig, PixelEmbeddingConfig
+from dyne_torchrl.embedding.config import PixelEmbeddingSettings, StateEmbeddingSettings
 from dyne_torchrl.embedding.pixels import TrainedPixelEmbedding, train_or_load_pixel_embedding
 from dyne_torchrl.embedding.state import TrainedEmbedding, train_or_load_embedding
 
@@ -55,6 +55,6 @@ def load_embedding(
     with initialize_config_dir(str(CONF), version_base=None):
         cfg = compose("train_embedding", overrides=list(overrides))
     if cfg.embedding.name == "pixels":
-        config = PixelEmbeddingConfig.from_hydra(cfg)
+        config = PixelEmbeddingSettings.from_hydra(cfg)
         return train_or_load_pixel_embedding(config, cache_dir, device)
-    return train_or_load_embedding(EmbeddingConfig.from_hydra(cfg), cache_dir, device)
+    return train_or_load_embedding(StateEmbeddingSettings.from_hydra(cfg), cache_dir, device)

@@ -1,4 +1,5 @@
-"""The stages of the state embedding (DynE, SPEC §2-3) and the decoder stage both embeddings use.
+"""The stages of the state embedding (DynE, SPEC §2-3) and the decoder stage both embeddings use
+(trained, or read back from the cache: :func:`cached_decoder`).
 
 - encoder: e_a and the dynamics predictor f under :class:`~dyne_torchrl.objectives.dyne.DynELoss`
   (eq. 1-2), plus the isometric loss on the encoder mean (eq. 8) when configured;
@@ -9,16 +10,31 @@
 
 from __future__ import annotations
 
+import os
+import time
 from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
 import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from torchrl.objectives import LossModule
 
+from dyne_torchrl.cache import build_or_load
 from dyne_torchrl.data.windows import WindowDataset
-from dyne_torchrl.embedding.config import ACTION_BOUND, ActionEmbeddingSettings, EmbeddingConfig
-from dyne_torchrl.embedding.fit import Stage, WindowBatches, fit
+from dyne_torchrl.embedding.artifact import (
+    load_decoder_artifact,
+    read_geometry,
+    save_stage,
+    write_geometry,
+)
+from dyne_torchrl.embedding.config import (
+    ACTION_BOUND,
+    ActionEmbeddingSettings,
+    StateEmbeddingSettings,
+)
+from dyne_torchrl.embedding.fit import Stage, WindowBatches, fit, forked_rng
 from dyne_torchrl.modules.action_embedding import ActionDecoder, ActionEncoder, DynamicsPredictor
 from dyne_torchrl.objectives.decoder import DecoderLoss
 from dyne_torchrl.objectives.dyne import DynELoss
@@ -74,7 +90,7 @@ def decoder_metric(config: ActionEmbeddingSettings, decoder: ActionDecoder) -> t
 
 
 def encoder_stage(
-    config: EmbeddingConfig, data: WindowDataset, device: torch.device
+    config: StateEmbeddingSettings, data: WindowDataset, device: torch.device
 ) -> tuple[ActionEncoder, DynamicsPredictor, Stage]:
     """e_a and f, untrained, with eq. 1-2 (and eq. 8 when iso targets the encoder)."""
     encoder = ActionEncoder(
@@ -95,7 +111,7 @@ def encoder_stage(
 
 
 def train_encoder(
-    config: EmbeddingConfig, data: WindowDataset, device: torch.device
+    config: StateEmbeddingSettings, data: WindowDataset, device: torch.device
 ) -> tuple[ActionEncoder, DynamicsPredictor, dict[str, float]]:
     """Trains e_a and f with eq. 1-2 (and eq. 8 when iso targets the encoder)."""
     torch.manual_seed(config.seed)
@@ -174,3 +190,33 @@ def train_decoder(
     steps, fix = config.decoder_steps_per_epoch, "embedding.decoder_steps_per_epoch >= 1"
     metrics = fit(stage, config.decoder_epochs, steps, "decoder", steps_setting=fix)
     return decoder, metrics
+
+
+def cached_decoder(
+    cache_dir: str | os.PathLike,
+    kind: str,
+    config: ActionEmbeddingSettings,
+    encoder: ActionEncoder,
+    windows: Callable[[], WindowDataset],
+    measure: Callable[[ActionDecoder], dict[str, Any]],
+    device: torch.device,
+) -> tuple[ActionDecoder, dict[str, Any], Path, dict[str, Any]]:
+    """d_a for the frozen ``encoder``: the artifact ``kind`` keyed by ``config.decoder_key()``,
+    read back or trained on ``windows()`` (called only then) and stored with ``measure``'s
+    geometry. Returns the decoder, its metrics, its directory and its geometry."""
+
+    def build(path: Path) -> dict[str, Any]:
+        data = windows()
+        start = time.perf_counter()
+        with forked_rng(device):  # the geometry draws too: the caller's stream stays the same
+            decoder, metrics = train_decoder(config, encoder, data, device)
+            metrics["seconds"] = time.perf_counter() - start
+            save_stage(path, config, metrics, decoder=decoder)
+            write_geometry(path, measure(decoder))
+        return {"action_dim": decoder.action_dim, "embed_dim": decoder.embed_dim}
+
+    def load(path: Path, manifest: dict[str, Any]):
+        return load_decoder_artifact(path, manifest, config, device)
+
+    decoder, metrics, path = build_or_load(cache_dir, kind, config.decoder_key(), build, load)
+    return decoder, metrics, path, read_geometry(path, lambda: measure(decoder))

@@ -2,10 +2,11 @@
 
 The pipeline (ARCHITECTURE, data flow 1): random-behaviour windows
 (:mod:`dyne_torchrl.data.windows`) -> the encoder stage -> latent statistics -> the decoder stage
-(:mod:`dyne_torchrl.embedding.stages`). Each stage is an artifact of :mod:`dyne_torchrl.artifacts`
-keyed by the settings that determine it (:class:`~dyne_torchrl.embedding.config.EmbeddingConfig`),
-so the RL script can call :func:`train_or_load_embedding` and get the same embedding whether it
-was just trained or read back.
+(:mod:`dyne_torchrl.embedding.stages`). Each stage is an artifact of :mod:`dyne_torchrl.cache`
+keyed by the settings that determine it
+(:class:`~dyne_torchrl.embedding.config.StateEmbeddingSettings`), so the RL script can call
+:func:`train_or_load_embedding` and get the same embedding whether it was just trained or read
+back.
 """
 
 from __future__ import annotations
@@ -19,19 +20,18 @@ from typing import Any
 
 import torch
 
-from dyne_torchrl.artifacts import build_or_load
+from dyne_torchrl.cache import build_or_load
 from dyne_torchrl.embedding import stages
 from dyne_torchrl.embedding.artifact import (
-    cached_decoder,
     load_state,
     read_geometry,
     read_metrics,
     save_stage,
     write_geometry,
 )
-from dyne_torchrl.embedding.config import ACTION_BOUND, EmbeddingConfig
+from dyne_torchrl.embedding.config import ACTION_BOUND, StateEmbeddingSettings
+from dyne_torchrl.embedding.diagnostics import decoder_geometry, encoder_geometry
 from dyne_torchrl.embedding.fit import forked_rng
-from dyne_torchrl.embedding.geometry import decoder_geometry, encoder_geometry
 from dyne_torchrl.modules.action_embedding import ActionDecoder, ActionEncoder, DynamicsPredictor
 
 
@@ -47,14 +47,14 @@ class TrainedEmbedding:
         encoder_dir, decoder_dir: the cache directories of the two stages.
         metrics: per stage, the last-epoch means of every loss entry and the training's
             wall-clock ``seconds`` (data generation excluded).
-        geometry: per stage, the map's geometry (:mod:`dyne_torchrl.embedding.geometry`;
+        geometry: per stage, the map's geometry (:mod:`dyne_torchrl.embedding.diagnostics`;
             the decoder's against the ``nu_d = 0`` decoder of the same encoder).
     """
 
     encoder: ActionEncoder
     predictor: DynamicsPredictor
     decoder: ActionDecoder
-    config: EmbeddingConfig
+    config: StateEmbeddingSettings
     encoder_dir: Path
     decoder_dir: Path
     metrics: dict[str, dict[str, float]]
@@ -62,14 +62,14 @@ class TrainedEmbedding:
 
 
 def train_or_load_embedding(
-    config: EmbeddingConfig, cache_dir: str | os.PathLike, device: str | torch.device = "cpu"
+    config: StateEmbeddingSettings, cache_dir: str | os.PathLike, device: str | torch.device = "cpu"
 ) -> TrainedEmbedding:
     """The embedding of ``config``: read from ``cache_dir`` if it was made before, else trained.
 
     The dataset is generated (or read from the cache) only when a stage must be trained. A
     cached stage whose files differ from the checksums recorded when it was built (checked
     before it is loaded), or whose manifest does not match ``config``, raises
-    :class:`~dyne_torchrl.artifacts.ArtifactError` rather than being silently used or replaced.
+    :class:`~dyne_torchrl.cache.ArtifactError` rather than being silently used or replaced.
     """
     device = torch.device(device)
     data = functools.cache(lambda: config.dataset(cache_dir))  # only when a stage trains
@@ -124,7 +124,7 @@ def train_or_load_embedding(
             metric_in=stages.decoder_metric(config, decoder),
         )
 
-    decoder, decoder_metrics, decoder_dir, decoder_geom = cached_decoder(
+    decoder, decoder_metrics, decoder_dir, decoder_geom = stages.cached_decoder(
         cache_dir, "decoder", config, encoder, data, measure_decoder, device
     )
     # The decoder was trained against a frozen encoder; keep the returned one frozen too.

@@ -13,7 +13,7 @@ from tensordict.utils import NestedKey
 from torch import Tensor, nn
 from torchrl.objectives.common import LossModule
 
-from dyne_torchrl.objectives.geometry import (
+from dyne_torchrl.objectives.distortion import (
     LOG_RELATIVE_FLOOR,
     condition_number,
     iso_distortion,
@@ -48,7 +48,7 @@ class IsometricLoss(LossModule):
     for a tall map (the decoder ``d_a``, latent -> action sequence) and ``J G^-1 J^T H`` for a
     wide one (the encoder mean ``mu`` of ``e_a``, action sequence -> latent), whose
     ``dim X x dim X`` version has ``dim X - dim Y`` eigenvalues that are zero for any map
-    (see :mod:`dyne_torchrl.objectives.geometry`). ``kind`` picks the distortion:
+    (see :mod:`dyne_torchrl.objectives.distortion`). ``kind`` picks the distortion:
 
     - ``"iso"``: ``sum_i (lambda_i - 1)^2`` (eq. 11);
     - ``"log"``: ``sum_i log^2 lambda_i`` (eq. 12, iso-log);
@@ -104,7 +104,7 @@ class IsometricLoss(LossModule):
         bound: half-width of the box for ``sampling="box"``, a float or a tensor that
             broadcasts to flat X.
         log_floor: the relative floor of iso-log's eigenvalues
-            (:func:`~dyne_torchrl.objectives.geometry.iso_log_distortion`), which bounds its
+            (:func:`~dyne_torchrl.objectives.distortion.iso_log_distortion`), which bounds its
             gradient near rank deficiency. Defaults to ``LOG_RELATIVE_FLOOR`` (1e-3).
         mixup_range: the interval ``a`` is drawn from. Defaults to ``(-0.2, 1.2)``.
         in_event_dims: how many trailing dimensions of the point entry make one point.

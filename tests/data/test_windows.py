@@ -4,7 +4,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from dyne_torchrl.artifacts import ArtifactError
+from dyne_torchrl.cache import ArtifactError
 from dyne_torchrl.data import windows as windows_module
 from dyne_torchrl.data.windows import (
     cut_windows,

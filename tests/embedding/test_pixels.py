@@ -7,19 +7,19 @@ import torch
 from hydra import compose, initialize_config_dir
 from PIL import Image
 
-from dyne_torchrl.artifacts import ArtifactError, config_hash
+from dyne_torchrl.cache import ArtifactError, config_hash
 from dyne_torchrl.checkpoint import rng_state
 from dyne_torchrl.data.pixel_windows import make_pixel_window_dataset
 from dyne_torchrl.embedding import pixels, stages
 from dyne_torchrl.embedding.pixels import (
-    PixelEmbeddingConfig,
+    PixelEmbeddingSettings,
     train_or_load_pixel_embedding,
     train_state_action_dyne,
 )
 from dyne_torchrl.objectives.state_action import StateActionDynELoss
 
 # Two episodes of 12 steps at 32x32, small networks, a few steps: seconds on one core.
-TINY = PixelEmbeddingConfig(
+TINY = PixelEmbeddingSettings(
     task="reacher_vertical",
     dataset_size=6,
     data_envs=2,
@@ -97,8 +97,8 @@ def test_artifacts_are_built_once_and_reloaded(tmp_path, monkeypatch):
 def test_the_pixels_config_group_holds_the_defaults():
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base=None):
         cfg = compose("config", overrides=["embedding=pixels", "obs=pixels", "env=reacher_turn"])
-    config = PixelEmbeddingConfig.from_hydra(cfg)
-    assert config == PixelEmbeddingConfig(task="reacher_turn")
+    config = PixelEmbeddingSettings.from_hydra(cfg)
+    assert config == PixelEmbeddingSettings(task="reacher_turn")
     assert config.lr == 3e-4 and config.iso is None
 
 
@@ -160,11 +160,11 @@ def test_a_flipped_byte_in_the_cached_frames_is_refused(tmp_path):
 def test_encoder_epochs_keeps_the_cache_keys_of_epochs():
     """The pixel embedding's training length is ``encoder_epochs``, as the state embedding's; the
     cache keys are those of the artifacts made when it was ``epochs`` (digests taken then)."""
-    default = PixelEmbeddingConfig(task="reacher_vertical")
+    default = PixelEmbeddingSettings(task="reacher_vertical")
     assert config_hash(default.model_key()) == "9f90989490ef4687"
     assert config_hash(default.decoder_key()) == "25b31244f5a3f4aa"
     iso = {"kind": "iso", "target": "both", "decoder_coeff": 1e-4, "encoder_coeff": 1e-3}
-    short = PixelEmbeddingConfig(
+    short = PixelEmbeddingSettings(
         task="reacher_turn", encoder_epochs=3, iso={**iso, "sampling": "data"}
     )
     assert config_hash(short.model_key()) == "4e5f1f799560045c"
@@ -186,4 +186,4 @@ def test_the_old_spelling_epochs_is_refused_with_the_new_name(tmp_path):
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base=None):
         cfg = compose("train_embedding", overrides=overrides[:2])
     with pytest.raises(ValueError, match=r"use embedding\.encoder_epochs"):
-        PixelEmbeddingConfig.from_hydra(cfg)
+        PixelEmbeddingSettings.from_hydra(cfg)

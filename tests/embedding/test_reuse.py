@@ -5,7 +5,7 @@ from hydra import compose, initialize_config_dir
 from hydra.errors import ConfigCompositionException
 from tiny_settings import TINY_EMBEDDING
 
-from dyne_torchrl.embedding import EmbeddingConfig, load_embedding, train_or_load_embedding
+from dyne_torchrl.embedding import StateEmbeddingSettings, load_embedding, train_or_load_embedding
 
 REPO = Path(__file__).resolve().parents[2]
 TINY = TINY_EMBEDDING
@@ -19,7 +19,7 @@ def test_the_embedding_of_a_runs_overrides_is_the_scripts_one(tmp_path, monkeypa
     embedding = load_embedding(*overrides)
     assert embedding.decoder_dir.parent == tmp_path / "scripts"
     with initialize_config_dir(str(REPO / "conf"), version_base=None):
-        config = EmbeddingConfig.from_hydra(compose("config", overrides=overrides))
+        config = StateEmbeddingSettings.from_hydra(compose("config", overrides=overrides))
     assert embedding.config == config
     assert train_or_load_embedding(config, tmp_path / "scripts").decoder_dir == (
         embedding.decoder_dir

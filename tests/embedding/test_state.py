@@ -10,16 +10,16 @@ from hydra import compose, initialize_config_dir
 from tensordict import TensorDict
 from tiny_settings import TINY_EMBEDDING
 
-from dyne_torchrl.artifacts import ArtifactError, config_hash
+from dyne_torchrl.cache import ArtifactError, config_hash
 from dyne_torchrl.data.windows import delta_code, generate_windows, make_window_dataset
-from dyne_torchrl.embedding import EmbeddingConfig, stages, train_or_load_embedding
+from dyne_torchrl.embedding import StateEmbeddingSettings, stages, train_or_load_embedding
 
 REPO = Path(__file__).resolve().parents[2]
 
 ROOT = Path(__file__).resolve().parents[2]
 
 # A few seconds of training on 2,000 windows.
-TINY = EmbeddingConfig(
+TINY = StateEmbeddingSettings(
     task="reacher_vertical",
     dataset_size=2000,
     data_envs=20,
@@ -187,20 +187,20 @@ def _compose(*overrides):
 
 
 def test_config_from_hydra():
-    config = EmbeddingConfig.from_hydra(_compose())
-    assert config == EmbeddingConfig(task="reacher_vertical")  # the defaults are SPEC's
-    config = EmbeddingConfig.from_hydra(
+    config = StateEmbeddingSettings.from_hydra(_compose())
+    assert config == StateEmbeddingSettings(task="reacher_vertical")  # the defaults are SPEC's
+    config = StateEmbeddingSettings.from_hydra(
         _compose("env=reacher_turn", "iso=log", "iso.target=both", "seed=3", "embedding.k=2")
     )
     assert (config.task, config.seed, config.k) == ("reacher_turn", 3, 2)
     assert config.iso["kind"] == "log" and config.iso_for("encoder") == config.iso_for("decoder")
     with pytest.raises(TypeError):
-        EmbeddingConfig.from_hydra(_compose("+embedding.typo=1"))
+        StateEmbeddingSettings.from_hydra(_compose("+embedding.typo=1"))
 
 
 def test_cache_keys_hold_only_the_iso_settings_of_their_stage():
     def config(*overrides):
-        return EmbeddingConfig.from_hydra(_compose(*overrides))
+        return StateEmbeddingSettings.from_hydra(_compose(*overrides))
 
     plain = config("iso=none")
     iso_dec = config("iso=iso")
@@ -318,7 +318,7 @@ def test_a_decoder_seed_redraws_the_decoder_alone(cache, trained):
     # The keys of the default decoders are those of the artifacts made before the setting
     # existed (digests of the full-size defaults, computed at 91e22b9).
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
-        default = EmbeddingConfig.from_hydra(compose(config_name="config"))
+        default = StateEmbeddingSettings.from_hydra(compose(config_name="config"))
     assert config_hash(default.decoder_key()) == "3b969a4865ae5a99"
     first, second = (replace(TINY, **BRIEF, decoder_seed=n) for n in (1, 2))
     plain = replace(TINY, **BRIEF)
@@ -341,8 +341,8 @@ def test_a_decoder_seed_redraws_the_decoder_alone(cache, trained):
 
 def test_the_latent_size_is_a_setting_that_keeps_the_default_keys(cache):
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
-        default = EmbeddingConfig.from_hydra(compose(config_name="config"))
-        wide = EmbeddingConfig.from_hydra(
+        default = StateEmbeddingSettings.from_hydra(compose(config_name="config"))
+        wide = StateEmbeddingSettings.from_hydra(
             compose(config_name="config", overrides=["embedding.embed_dim=8"])
         )
     assert default.embed_dim is None and wide.embed_dim == 8

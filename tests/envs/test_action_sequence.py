@@ -8,7 +8,7 @@ from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 from torchrl.objectives.value import TD0Estimator
 
-from dyne_torchrl.embedding import EmbeddingConfig, train_or_load_embedding
+from dyne_torchrl.embedding import StateEmbeddingSettings, train_or_load_embedding
 from dyne_torchrl.envs import ActionSequenceDecode, StateEncoderTransform, make_env
 from dyne_torchrl.modules.action_embedding import ActionDecoder
 from dyne_torchrl.modules.state_action import StateEncoder
@@ -173,7 +173,7 @@ def test_from_pixels_through_the_frozen_state_encoder():
 
 
 def test_a_cached_decoder_artifact_plugs_in(tmp_path):
-    config = EmbeddingConfig(
+    config = StateEmbeddingSettings(
         task="reacher_vertical",
         dataset_size=800,
         data_envs=8,

@@ -13,7 +13,7 @@ from torchrl.data import Bounded
 from torchrl.modules import MLP, Actor, ValueOperator
 from torchrl.objectives import SoftUpdate, TD3Loss
 
-from dyne_torchrl.objectives.geometry import LOG_RELATIVE_FLOOR
+from dyne_torchrl.objectives.distortion import LOG_RELATIVE_FLOOR
 from dyne_torchrl.objectives.isometric import IsometricLoss
 
 F64 = torch.float64

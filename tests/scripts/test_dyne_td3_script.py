@@ -13,7 +13,7 @@ from hydra.errors import HydraException
 from dyne_torchrl.builders import make_replay_buffer
 from dyne_torchrl.checkpoint import load_checkpoint, read_eval_log
 from dyne_torchrl.config import ConfigError
-from dyne_torchrl.embedding import EmbeddingConfig, train_or_load_embedding
+from dyne_torchrl.embedding import StateEmbeddingSettings, train_or_load_embedding
 
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "sota_scripts" / "dyne_td3.py"
@@ -126,7 +126,7 @@ def test_gym_tasks_run_the_whole_pipeline_after_a_random_warmup(overrides, tmp_p
     warm = buffer.storage[:100][key]
     bound = 1.0  # uniform in the box: std bound / sqrt(3), well above the untrained actor's
     if key == "latent_action":  # the latent box of the run's decoder; plans as usual
-        config = EmbeddingConfig.from_hydra(cfg)
+        config = StateEmbeddingSettings.from_hydra(cfg)
         bound = float(train_or_load_embedding(config, cache_dir).decoder.max_embedding)
         assert set(buffer.storage[:100]["plan_step"].flatten().tolist()) == {0, 1, 2, 3}
     assert warm.std() > 0.45 * bound and warm.abs().max() <= bound

@@ -27,7 +27,7 @@ SCRIPTS = {"td3": "dyne_td3.py", "dyne_td3": "dyne_td3.py", "dyne_sac": "dyne_sa
 
 KILLER = """
 import os, runpy, signal, sys
-from dyne_torchrl import checkpoint, training
+from dyne_torchrl import checkpoint, monitoring
 kind, at, script = sys.argv[1], int(sys.argv[2]), sys.argv[3]
 sys.argv = [script, *sys.argv[4:]]
 if kind == "checkpoint":  # just after the checkpoint of step `at` is written
@@ -38,12 +38,12 @@ if kind == "checkpoint":  # just after the checkpoint of step `at` is written
             os.kill(os.getpid(), signal.SIGKILL)
     checkpoint.save_checkpoint = killing_save
 else:  # once the loop has logged the batch that reaches step `at`, its updates done
-    log = training.log_metrics
+    log = monitoring.log_metrics
     def killing_log(logger, metrics, step):
         log(logger, metrics, step)
         if step == at and step > 0:
             os.kill(os.getpid(), signal.SIGKILL)
-    training.log_metrics = killing_log
+    monitoring.log_metrics = killing_log
 runpy.run_path(script, run_name="__main__")
 """
 

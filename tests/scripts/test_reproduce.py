@@ -273,7 +273,7 @@ import logging, sys, time
 from pathlib import Path
 import torch
 from hydra import compose, initialize_config_dir
-from dyne_torchrl.embedding import EmbeddingConfig, train_or_load_embedding
+from dyne_torchrl.embedding import StateEmbeddingSettings, train_or_load_embedding
 
 logging.basicConfig(level=logging.INFO, force=True)  # an import already added a handler
 with initialize_config_dir(config_dir=sys.argv[1], version_base=None):
@@ -282,7 +282,7 @@ out = Path(sys.argv[3])
 out.with_suffix(".ready").touch()
 while len(list(out.parent.glob("*.ready"))) < 2:
     time.sleep(0.005)
-embedding = train_or_load_embedding(EmbeddingConfig.from_hydra(cfg), sys.argv[2])
+embedding = train_or_load_embedding(StateEmbeddingSettings.from_hydra(cfg), sys.argv[2])
 torch.save(embedding.decoder.state_dict(), out)
 """
 

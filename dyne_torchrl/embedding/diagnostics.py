@@ -2,7 +2,7 @@
 
 Every encoder and decoder artifact records these figures (``geometry.json``), and the scripts log
 them under ``embedding/``. They are what a returns curve cannot show: how far each map is from an
-isometry (eq. 11-13, :func:`~dyne_torchrl.objectives.geometry.geometry_summary`), where the
+isometry (eq. 11-13, :func:`~dyne_torchrl.objectives.distortion.geometry_summary`), where the
 regularizer is evaluated in training (``data``: the encoder's latents of data windows) and where
 the TD3 actor queries it (``box``: uniform in the latent box ``[-max_e, max_e]^d``), what the
 regularizer cost (latent error of eq. 3, action norm) and how far the regularized decoder moved
@@ -22,7 +22,7 @@ from tensordict.nn import TensorDictModule
 from torch import Tensor
 
 from dyne_torchrl.modules.action_embedding import ActionDecoder
-from dyne_torchrl.objectives.geometry import (
+from dyne_torchrl.objectives.distortion import (
     geometry_summary,
 )
 from dyne_torchrl.objectives.jacobian import jacobian, linear_stack, linear_stack_jacobian

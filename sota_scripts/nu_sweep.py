@@ -1,7 +1,7 @@
 """The geometry of the trained maps against nu: one table, a CSV and a plot.
 
-    python sota_scripts/geometry.py kinds=[iso,log,harmonic] coeffs=[1e-4,1e-3,1e-2,1e-1,1]
-    python sota_scripts/geometry.py iso.target=encoder coeffs=[1e-3,1e-2,1e-1,1] out=docs/geo
+    python sota_scripts/nu_sweep.py kinds=[iso,log,harmonic] coeffs=[1e-4,1e-3,1e-2,1e-1,1]
+    python sota_scripts/nu_sweep.py iso.target=encoder coeffs=[1e-3,1e-2,1e-1,1] out=docs/geo
 
 Each row is an embedding of ``embedding`` / ``env`` trained once (or reused from ``cache_dir``,
 shared with the RL runs) with ``iso.kind`` = one of ``kinds`` and the weight of ``iso.target``'s
@@ -20,24 +20,24 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from dyne_torchrl.config import check_config
-from dyne_torchrl.embedding import EmbeddingConfig
-from dyne_torchrl.embedding.sweep import (
+from dyne_torchrl.embedding import StateEmbeddingSettings
+from dyne_torchrl.embedding.nu_sweep import (
     acting_nu,
     geometry_rows,
     markdown_table,
     plot_rows,
     write_rows,
 )
-from dyne_torchrl.training import configure_torch
+from dyne_torchrl.run_loop import configure_torch
 
 log = logging.getLogger("geometry")
 
 
-@hydra.main(config_path="../conf", config_name="geometry", version_base=None)
+@hydra.main(config_path="../conf", config_name="nu_sweep", version_base=None)
 def main(cfg: DictConfig) -> str:
     check_config(cfg)
     configure_torch()
-    base = EmbeddingConfig.from_hydra(cfg)
+    base = StateEmbeddingSettings.from_hydra(cfg)
     kinds, coeffs = list(cfg.kinds), [float(nu) for nu in cfg.coeffs]
     rows = []
     for seed in cfg.seeds:

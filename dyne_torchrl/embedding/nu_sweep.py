@@ -2,7 +2,7 @@
 
 For each isometric kind and weight ``nu`` (of the map ``iso.target`` names), the embedding is
 trained or reused from the cache and its recorded geometry
-(:mod:`dyne_torchrl.embedding.geometry`) becomes one row, beside the ``nu = 0`` row of the same
+(:mod:`dyne_torchrl.embedding.diagnostics`) becomes one row, beside the ``nu = 0`` row of the same
 encoder and seed. :func:`acting_nu` names, per kind, the smallest ``nu`` at which the map's own
 distortion is at most half its ``nu = 0`` value while the latent error stays acceptable.
 """
@@ -20,7 +20,7 @@ from typing import Any
 import torch
 
 from dyne_torchrl.checkpoint import atomic_file
-from dyne_torchrl.embedding import EmbeddingConfig, train_or_load_embedding
+from dyne_torchrl.embedding import StateEmbeddingSettings, train_or_load_embedding
 
 #: The map whose ``nu`` a sweep varies, by ``iso.target`` (iso-enc, ``both``, varies ``nu_e``
 #: and keeps the config's ``nu_d``).
@@ -43,8 +43,8 @@ COLUMNS = (
 
 
 def sweep_configs(
-    base: EmbeddingConfig, kinds: Sequence[str], coeffs: Sequence[float], target: str
-) -> Iterable[tuple[str | None, float, EmbeddingConfig]]:
+    base: StateEmbeddingSettings, kinds: Sequence[str], coeffs: Sequence[float], target: str
+) -> Iterable[tuple[str | None, float, StateEmbeddingSettings]]:
     """``(kind, nu, config)``: the ``nu = 0`` config first, then every kind at every ``nu``."""
     if target not in SWEPT_MAP:
         raise ValueError(f"iso.target must be one of {sorted(SWEPT_MAP)}, got {target!r}.")
@@ -63,7 +63,7 @@ def sweep_configs(
 
 
 def geometry_rows(
-    base: EmbeddingConfig,
+    base: StateEmbeddingSettings,
     kinds: Sequence[str],
     coeffs: Sequence[float],
     target: str,

@@ -1,4 +1,4 @@
-"""The nu sweep of the geometry (``dyne_torchrl.embedding.sweep``, ``sota_scripts/geometry.py``)."""
+"""The nu sweep of the geometry (``dyne_torchrl.embedding.nu_sweep``, sota_scripts/nu_sweep.py)."""
 
 import math
 import subprocess
@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from test_state import TINY
 
-from dyne_torchrl.embedding.sweep import (
+from dyne_torchrl.embedding.nu_sweep import (
     COLUMNS,
     acting_nu,
     markdown_table,
@@ -92,7 +92,7 @@ def test_the_script_prints_the_table_and_names_the_acting_nu(tmp_path):
     done = subprocess.run(
         [
             sys.executable,
-            str(ROOT / "sota_scripts" / "geometry.py"),
+            str(ROOT / "sota_scripts" / "nu_sweep.py"),
             "kinds=[iso]",
             "coeffs=[1.0]",
             *tiny,

@@ -9,7 +9,7 @@ import torch
 from torch import nn
 from torchrl.modules import MLP
 
-from dyne_torchrl.objectives.geometry import (
+from dyne_torchrl.objectives.distortion import (
     condition_number,
     geometry_summary,
     iso_distortion,

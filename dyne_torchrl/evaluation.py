@@ -1,66 +1,18 @@
-"""Pieces of the RL training loop shared by the scripts and benchmarks: evaluation, the NaN
-guard, phase timing, logging metrics and videos (the ``make_*`` builders are in ``builders``)."""
+"""Evaluation of a policy: deterministic episodes on seeded envs, the training episodes' returns,
+and a video of the final policy (sent to the logger where it shows videos)."""
 
 from __future__ import annotations
 
-import logging
-import os
-import time
 from pathlib import Path
 
 import numpy as np
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-log = logging.getLogger(__name__)
-
-
 EVAL_SEED = 10_000
 """Evaluation episodes use their own seeds, ``EVAL_SEED + step`` at each evaluation step: every
 run (any variant, seed or script) is evaluated on the same episodes at a step, so comparisons
 are paired."""
-
-
-def configure_torch() -> None:
-    """Process-wide settings the scripts run with.
-
-    Denormal floats appear in late training (tiny gradients in Adam's moments, weights decaying
-    toward zero) and are up to 100x slower on x86 CPUs: a TD3 update went from 8 ms to 80 ms, a
-    decoder epoch from 4 s to 90 s. Flushing them to zero changes results by less than 1e-38.
-    """
-    torch.set_flush_denormal(True)
-    if os.environ.get("DYNE_DETERMINISTIC") == "1":
-        # For comparisons that must be repeatable on a GPU (benchmarks/gpu_check.py); cuBLAS
-        # also needs CUBLAS_WORKSPACE_CONFIG=:4096:8 in the environment.
-        torch.backends.cudnn.deterministic = True
-        torch.backends.cudnn.benchmark = False
-
-
-class PhaseTimer:
-    """Wall-clock seconds of a loop, split by phase: ``lap(name)`` charges the time since the
-    previous lap to ``name``."""
-
-    def __init__(self) -> None:
-        self.seconds: dict[str, float] = {}
-        self._last = time.perf_counter()
-
-    def lap(self, phase: str) -> None:
-        now = time.perf_counter()
-        self.seconds[phase] = self.seconds.get(phase, 0.0) + now - self._last
-        self._last = now
-
-
-class NonFiniteLossError(FloatingPointError):
-    """Training produced NaN or inf."""
-
-
-def check_finite(metrics: dict[str, float], step: int) -> None:
-    bad = [name for name, value in metrics.items() if not torch.isfinite(torch.tensor(value))]
-    if bad:
-        raise NonFiniteLossError(
-            f"{', '.join(bad)} became NaN/inf at env step {step}. The last checkpoint is intact: "
-            "resume=true continues from it; if it recurs, lower agent.lr_critic/lr_actor."
-        )
 
 
 @torch.no_grad()
@@ -84,20 +36,6 @@ def ended_episode_return(batch) -> float | None:
     if not ended.any():
         return None
     return float(batch["next", "episode_reward"][ended].mean())
-
-
-def close_logger(logger) -> None:
-    """Flush and close the logger's backend (a wandb run writes its record as it finishes)."""
-    experiment = getattr(logger, "experiment", None)
-    for method in ("finish", "close"):  # wandb's run, TensorBoard's SummaryWriter
-        if callable(getattr(experiment, method, None)):
-            getattr(experiment, method)()
-            return
-
-
-def log_metrics(logger, metrics: dict[str, float], step: int) -> None:
-    for name, value in metrics.items():
-        logger.log_scalar(name, value, step=step)
 
 
 @torch.no_grad()

@@ -1,9 +1,9 @@
 # The nu sweep of the geometry (issue: does isometry act?). Trains or reuses each embedding:
-#   python sota_scripts/geometry.py kinds=[iso,log,harmonic] coeffs=[1e-4,1e-3,1e-2,1e-1,1]
-#   python sota_scripts/geometry.py iso.target=encoder coeffs=[1e-3,1e-2,1e-1,1]
-#   python sota_scripts/geometry.py seeds=[0,1] out=docs/geometry
+#   python sota_scripts/nu_sweep.py kinds=[iso,log,harmonic] coeffs=[1e-4,1e-3,1e-2,1e-1,1]
+#   python sota_scripts/nu_sweep.py iso.target=encoder coeffs=[1e-3,1e-2,1e-1,1]
+#   python sota_scripts/nu_sweep.py seeds=[0,1] out=docs/geometry
 defaults:
-  - base_geometry_job  # the typed schema (dyne_torchrl.config)
+  - base_nu_sweep_job  # the typed schema (dyne_torchrl.config)
   - env: reacher_vertical
   - iso: iso          # the settings every row shares (target, sampling, reduction, ...)
   - embedding: state  # DynE from states

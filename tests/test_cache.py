@@ -3,7 +3,7 @@ import re
 
 import pytest
 
-from dyne_torchrl.artifacts import ArtifactError, artifact_path, build_or_load, config_hash
+from dyne_torchrl.cache import ArtifactError, artifact_path, build_or_load, config_hash
 
 
 def _build(path):
