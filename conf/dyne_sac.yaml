@@ -36,10 +36,10 @@ cache_dir: ${oc.env:DYNE_CACHE,${hydra:runtime.cwd}/.dyne_cache}
 
 hydra:
   run:
-    dir: outputs/${env.name}/${obs.name}/dyne_sac/iso-${hydra:runtime.choices.iso}_${iso.target}/seed${seed}
+    dir: outputs/${env.name}/${obs.name}/${dyne_run:}
   sweep:
     dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${env.name}/${obs.name}/dyne_sac/iso-${hydra:runtime.choices.iso}_${iso.target}/seed${seed}
+    subdir: ${env.name}/${obs.name}/${dyne_run:}
   job:
     chdir: false
   callbacks:

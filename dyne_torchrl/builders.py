@@ -22,6 +22,7 @@ from torchrl.envs import TransformedEnv
 
 from dyne_torchrl.agents import LATENT_AGENTS
 from dyne_torchrl.config.checks import observation_problems, raise_problems
+from dyne_torchrl.config.naming import run_group
 from dyne_torchrl.config.schema import LoggerSchema, choices
 from dyne_torchrl.embedding import (
     PixelEmbeddingSettings,
@@ -180,29 +181,12 @@ def make_replay_buffer(cfg: DictConfig, device: torch.device) -> TensorDictRepla
     return TensorDictReplayBuffer(storage=storage, batch_size=cfg.agent.batch_size)
 
 
-def run_group(cfg: DictConfig) -> str:
-    """The variant a run belongs to, the same for all its seeds: env, obs, agent, iso kind,
-    target and weights (wandb's ``group``, so that a dashboard aggregates seeds)."""
-    parts = [cfg.env.name, cfg.obs.name]
-    agent = OmegaConf.select(cfg, "agent.name")
-    if agent is not None:
-        parts.append(agent)
-    iso = cfg.iso
-    if iso.kind is None or agent in ("td3", "pixel_td3"):
-        parts.append("iso-none")
-    else:
-        parts.append(
-            f"iso-{iso.kind}_{iso.target}_nud{iso.decoder_coeff:g}_nue{iso.encoder_coeff:g}"
-            + ("" if iso.get("reduction", "mean") == "mean" else f"_{iso.reduction}")
-        )
-    return "/".join(parts)
-
-
 def make_logger(cfg: DictConfig, run_dir: Path, experiment: str, job_type: str = "train"):
     """TorchRL's CSV, wandb (offline unless configured) or TensorBoard logger under ``run_dir``.
 
-    A wandb run carries ``group`` (:func:`run_group`: its seeds are one group on a dashboard),
-    ``job_type``, tags (env, obs, agent, iso kind) and the full resolved config.
+    A wandb run carries ``group`` (:func:`~dyne_torchrl.config.naming.run_group`: the variant's
+    name, its seeds one group on a dashboard), ``job_type``, tags (env, obs, agent, iso kind) and
+    the full resolved config.
     """
     backend, backends = cfg.logger.backend, choices(LoggerSchema, "backend")
     if backend not in backends:
@@ -228,7 +212,7 @@ def make_logger(cfg: DictConfig, run_dir: Path, experiment: str, job_type: str =
         config=OmegaConf.to_container(cfg, resolve=True),
         group=group,
         job_type=job_type,
-        tags=group.split("/"),
+        tags=[cfg.env.name, cfg.obs.name, cfg.agent.name, f"iso-{cfg.iso.kind or 'none'}"],
     )
 
 

@@ -3,7 +3,7 @@
 The decoder-noise null: on one seed every DynE variant shares its dataset, its encoder and its
 evaluation episodes, but its decoder, and the RL run trained through it, is one draw among many:
 DynE-TD3 runs that differ in the decoder's init and minibatch order alone
-(``embedding.decoder_seed``, the ``(null)`` runs of :func:`dyne_torchrl.variants.variant_name`)
+(``embedding.decoder_seed``, the ``(null)`` runs of :func:`dyne_torchrl.config.naming.variant_name`)
 score apart by as much as the regularizers' effects (issue 26). Those runs at ν = 0 are a seed's
 null. DynE-TD3's own run (no decoder seed) is one more draw of it, its decoder drawn from the
 seed's stream where the others draw from ``(seed, decoder_seed)``, and it counts in the null by
@@ -32,10 +32,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from dyne_torchrl.aggregates import CONFIDENCE, REPS
+from dyne_torchrl.config.naming import null_variant
 from dyne_torchrl.curve_table import count_span, few_seeds_caveat
 from dyne_torchrl.runs import Run
 from dyne_torchrl.scores import complete_runs, run_score, score_description, scores_by_variant
-from dyne_torchrl.variants import env_title, null_variant
+from dyne_torchrl.variants import env_title
 
 #: ``{seed: {decoder seed (None: the baseline's own decoder): score}}``.
 Null = dict[int, dict[int | None, float]]

@@ -23,7 +23,9 @@ import yaml
 from omegaconf import OmegaConf
 
 from dyne_torchrl.checkpoint import EVAL_LOG, read_eval_log
-from dyne_torchrl.variants import ResultsError, env_order, variant_name, variant_sort_key
+from dyne_torchrl.config import ConfigError
+from dyne_torchrl.config.naming import variant_name
+from dyne_torchrl.variants import ResultsError, env_order, variant_sort_key
 
 #: The columns of a curves file, in order (:func:`write_curves`).
 CURVE_COLUMNS = (
@@ -87,20 +89,10 @@ def read_run(eval_file: Path) -> Run:
         )
     decoder_seed = get("embedding.decoder_seed")
     decoder_seed = None if decoder_seed is None else int(decoder_seed)
-    coeffs = {
-        stage: float(value)
-        for stage in ("decoder", "encoder")
-        if (value := get(f"iso.{stage}_coeff")) is not None
-    }
-    variant = variant_name(
-        agent,
-        get("iso.kind"),
-        get("iso.target", "decoder"),
-        coeffs,
-        get("iso.reduction", "mean"),
-        sac={"alpha_init": get("agent.alpha_init", 1.0), "target": get("agent.target")},
-        decoder_seed=decoder_seed,
-    )
+    try:
+        variant = variant_name(config)
+    except ConfigError as err:
+        raise ResultsError(f"{config_file}: {err}") from err
     try:
         history = np.array(read_eval_log(run_dir), dtype=float).reshape(-1, 2)
     except (KeyError, TypeError, ValueError, csv.Error) as err:

@@ -26,14 +26,7 @@ from dyne_torchrl.runs import (
     truncated,
     write_curves,
 )
-from dyne_torchrl.variants import (
-    VARIANTS,
-    ResultsError,
-    env_title,
-    null_variant,
-    variant_name,
-    variant_sort_key,
-)
+from dyne_torchrl.variants import ResultsError, env_title
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -68,35 +61,6 @@ def write_run(
     steps = range(0, 1000 * len(returns), 1000) if steps is None else steps
     write_eval_log(run, list(zip(steps, returns, strict=True)))
     return run
-
-
-@pytest.mark.parametrize(
-    ("agent", "kind", "target", "name"),
-    [
-        ("td3", None, "decoder", "TD3"),
-        ("td3", "iso", "both", "TD3"),  # TD3 ignores the iso group
-        ("dyne_td3", None, "decoder", "DynE-TD3"),
-        ("dyne_td3", None, "both", "DynE-TD3"),
-        ("dyne_td3", "iso", "decoder", "iso-TD3"),
-        ("dyne_td3", "log", "decoder", "iso-log-TD3"),
-        ("dyne_td3", "harmonic", "decoder", "iso-harmonic-TD3"),
-        ("dyne_td3", "relaxed", "decoder", "relaxed-TD3"),
-        ("dyne_td3", "iso", "both", "iso-enc-TD3"),  # the seed's Fig. 5
-        ("dyne_td3", "log", "both", "iso-log-enc-TD3"),
-        ("dyne_td3", "iso", "encoder", "iso-enc-only-TD3"),
-    ],
-)
-def test_variants_are_named_as_in_the_seed(agent, kind, target, name):
-    assert variant_name(agent, kind, target) == name
-    assert name in VARIANTS
-
-
-def test_unknown_variants_are_rejected():
-    assert len(set(VARIANTS)) == len(VARIANTS)
-    with pytest.raises(ResultsError, match=r"iso\.kind"):
-        variant_name("dyne_td3", "quadratic")
-    with pytest.raises(ResultsError, match="agent"):
-        variant_name("ppo", None)
 
 
 def test_bootstrap_ci_contains_the_mean_and_shrinks_with_more_seeds():
@@ -326,25 +290,6 @@ def test_step_axis_labels_are_short():
 def test_gym_tasks_are_titled_by_their_gymnasium_id():
     assert env_title("hopper") == "Hopper-v5" and env_title("halfcheetah") == "HalfCheetah-v5"
     assert env_title("reacher_turn") == "ReacherTurn-v2" and env_title("other") == "other"
-
-
-def test_a_redrawn_decoder_is_a_null_draw_at_nu_0_and_another_draw_otherwise():
-    assert variant_name("dyne_td3", None, decoder_seed=1) == "DynE-TD3 (null)"
-    assert variant_name("dyne_td3", None, decoder_seed=None) == "DynE-TD3"
-    assert variant_name("td3", None, decoder_seed=1) == "TD3"  # TD3 has no decoder
-    acting = variant_name("dyne_td3", "iso", "decoder", {"decoder": 0.01}, decoder_seed=2)
-    assert acting == "iso-TD3 (ν_d=0.01, redrawn decoder)"
-    assert variant_name("dyne_td3", "iso", decoder_seed=2) == "iso-TD3 (redrawn decoder)"
-    sac = variant_name("dyne_sac", None, sac={"alpha_init": 0.05}, decoder_seed=3)
-    assert sac == "DynE-SAC (α_0=0.05, null)"
-    assert null_variant("DynE-TD3") == "DynE-TD3 (null)"
-    assert null_variant("DynE-SAC (α_0=0.05)") == sac
-    assert sorted(["iso-TD3", "DynE-TD3 (null)", "TD3", "DynE-TD3"], key=variant_sort_key) == [
-        "TD3",
-        "DynE-TD3",
-        "DynE-TD3 (null)",
-        "iso-TD3",
-    ]
 
 
 def test_a_run_reads_its_decoder_seed_embedding_steps_and_learning_start(tmp_path):

@@ -20,7 +20,7 @@ from dyne_torchrl.scores import (
     scores_by_variant,
     step0_return,
 )
-from dyne_torchrl.variants import ResultsError, variant_name, variant_sort_key
+from dyne_torchrl.variants import ResultsError
 
 REPS = 300
 
@@ -125,22 +125,6 @@ def test_statistics_table_names_the_baseline_and_the_runs(tmp_path):
     rows = {line.split(" | ")[0].strip("| "): line for line in old.splitlines() if "|" in line}
     assert rows["iso-TD3"].split(" | ")[2] == "-17.50 [-17.50, -17.50]"  # (-30 - 5) / 2
     assert "the untrained actor's at step 0 included" in old
-
-
-def test_variants_away_from_the_paper_weights_say_so():
-    paper = {"decoder": 1e-4, "encoder": 1e-3}
-    assert variant_name("dyne_td3", "iso", "decoder", paper) == "iso-TD3"
-    acting = variant_name("dyne_td3", "log", "decoder", {"decoder": 0.01, "encoder": 1e-3})
-    assert acting == "iso-log-TD3 (ν_d=0.01)"
-    # nu_e does not regularize anything with target=decoder; it stays out of the name.
-    assert variant_name("dyne_td3", "iso", "decoder", {"decoder": 1e-4, "encoder": 1.0}) == (
-        "iso-TD3"
-    )
-    both = variant_name("dyne_td3", "iso", "both", {"decoder": 0.1, "encoder": 0.5}, "sum")
-    assert both == "iso-enc-TD3 (ν_d=0.1, ν_e=0.5, sum over the batch)"
-    ordered = sorted([acting, "TD3", "iso-log-TD3", "DynE-TD3"], key=variant_sort_key)
-    assert ordered == ["TD3", "DynE-TD3", "iso-log-TD3", acting]
-    assert np.isfinite(variant_sort_key("unknown")[0])
 
 
 def test_unfinished_runs_are_left_out_and_named(tmp_path):

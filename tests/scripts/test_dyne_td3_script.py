@@ -81,7 +81,7 @@ def test_wandb_logs_offline(tmp_path, monkeypatch):
     # The offline run holds its group (the variant: its seeds aggregate on a dashboard), its
     # job type and the resolved config (wandb's record file keeps strings as they are).
     record = next(runs[0].glob("*.wandb")).read_bytes()
-    assert b"reacher_vertical/state/td3/iso-none" in record
+    assert b"reacher_vertical/state/TD3" in record  # the variant name, as in the tables
     assert b"train" in record and b"eval_episodes" in record
 
 

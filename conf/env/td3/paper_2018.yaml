@@ -5,6 +5,7 @@
 # Differences that stay: the tasks are gymnasium's v5 (not gym v1), and updates follow every
 # 100-step batch (as many as its steps) where that code trained once per episode, as many
 # updates as the episode had steps; evaluation as there: 10 deterministic episodes every 5000.
+name: paper_2018  # in the variant name: "(TD3 2018 settings)"
 hidden: [400, 300]
 lr_actor: 1.0e-3
 lr_critic: 1.0e-3
