@@ -107,7 +107,9 @@ class LeanTD3Update:
         if gamma is None:
             gamma = float(loss.value_estimator.gamma)
         self.gamma = float(gamma)
-        self.policy_noise, self.noise_clip = float(loss.policy_noise), float(loss.noise_clip)
+        noise = loss.policy_noise  # a float, or DynETD3Loss's buffer of one std per dimension
+        self.policy_noise = noise if isinstance(noise, torch.Tensor) else float(noise)
+        self.noise_clip = float(loss.noise_clip)
         self.loss_function = loss.loss_function
 
         self.actor_module, self.actor, self.actor_target = _network(

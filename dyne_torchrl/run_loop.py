@@ -45,6 +45,19 @@ RESUME_FREE_KEYS = ("total_steps", "resume", "device", "logger", "video", "cache
 runs and what it writes. ``device``: a CUDA run resumed on a CPU is the same run, not the same
 digits. Every other setting changes the run, and a resume with another value is refused."""
 
+ADDED_SETTINGS = {
+    "embedding.embed_dim": None,
+    "embedding.behaviour": "uniform",
+    "embedding.ou_theta": 0.25,
+    "embedding.ou_sigma": 1.0,
+    "agent.latent_box": "max",
+    "agent.latent_quantile": 0.99,
+    "env.td3.name": "current",
+}
+"""Settings added after checkpoints began recording their config, each at the value that runs
+the code as it was before the setting existed: a checkpoint that lacks the key resumes when the
+key has that value (any other value is a change, refused as such)."""
+
 
 def configure_torch() -> None:
     """Process-wide settings the scripts run with.
@@ -87,7 +100,8 @@ def _flat(config: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
 
 def config_differences(recorded: Mapping[str, Any], cfg: DictConfig) -> list[str]:
     """``key: checkpoint X, now Y`` for every setting outside :data:`RESUME_FREE_KEYS` that
-    differs between a checkpoint's recorded config and ``cfg``."""
+    differs between a checkpoint's recorded config and ``cfg`` (a key of
+    :data:`ADDED_SETTINGS` that the checkpoint lacks differs only away from its value there)."""
     before, now = _flat(recorded), _flat(recorded_config(cfg))
 
     def free(key: str) -> bool:
@@ -98,10 +112,13 @@ def config_differences(recorded: Mapping[str, Any], cfg: DictConfig) -> list[str
     def shown(value: Any) -> str:
         return "(not set)" if value is missing else repr(value)
 
+    def added(key: str) -> bool:
+        return key not in before and key in ADDED_SETTINGS and now[key] == ADDED_SETTINGS[key]
+
     return [
         f"{key}: checkpoint {shown(before.get(key, missing))}, now {shown(now.get(key, missing))}"
         for key in sorted(before.keys() | now.keys())
-        if not free(key) and before.get(key, missing) != now.get(key, missing)
+        if not free(key) and not added(key) and before.get(key, missing) != now.get(key, missing)
     ]
 
 

@@ -39,6 +39,7 @@ LAYERS = [
         "aggregates",
         "decoder_null",
         "report",
+        "study",
     },
     {"__init__"},
 ]
@@ -57,7 +58,9 @@ LAYER = {part: index for index, parts in enumerate(LAYERS) for part in parts}
 #   fields of embedding/config.py's ActionEmbeddingSettings; data/pixel_windows.py's
 #   pixel_dataset_bytes ~ make_pixel_window_dataset ~ modules/state_action.py StateActionDynE;
 #   and the one-line size properties of the two window datasets (data/windows.py ~
-#   data/pixel_windows.py).
+#   data/pixel_windows.py); the dataset hooks each embedding's settings override
+#   (`_dataset_settings`, `data_key`, `dataset`: embedding/config.py StateEmbeddingSettings ~
+#   PixelEmbeddingSettings).
 
 
 def _part(path: Path) -> str:

@@ -93,10 +93,10 @@ CASES = [
         "agent.tau=2.0 must be <= 1",
     ),
     # Issue 25: nu_sweep.py, dyne_sac.py and train_embedding.py go through the same checks.
-    case("geometry", "kinds=[isoo]", "kinds[0]=isoo is not one of", how="subprocess"),
-    case("geometry", "coeffs=[0.01,nan]", "coeffs[1]=nan must be a finite number"),
-    case("geometry", "iso=none", "iso.kind=null (iso=none)"),
-    case("geometry", "out=/proc/dyne-geometry", "out=/proc/dyne-geometry: no folder"),
+    case("nu_sweep", "kinds=[isoo]", "kinds[0]=isoo is not one of", how="subprocess"),
+    case("nu_sweep", "coeffs=[0.01,nan]", "coeffs[1]=nan must be a finite number"),
+    case("nu_sweep", "iso=none", "iso.kind=null (iso=none)"),
+    case("nu_sweep", "out=/proc/dyne-geometry", "out=/proc/dyne-geometry: no folder"),
     case("dyne_sac", "agent.tau=2", "agent.tau=2.0 must be <= 1"),
     case("dyne_sac", "agent.gamma=nan", "agent.gamma=nan must be a finite number"),
     case("dyne_sac", "env=hopper obs=pixels", "env=hopper with obs=pixels"),
@@ -119,9 +119,30 @@ CASES = [
     case("dyne_td3", "agent.batch_size=0", "agent.batch_size=0 must be > 0"),
     case("dyne_td3", "device=gpu", "device=gpu is not one of"),
     case("dyne_td3", "device=cuda", "device=cuda but this torch has no CUDA", marks=NO_CUDA),
+    # Issue 28: the windows' random behaviour and DynE-TD3's latent box.
+    case("dyne_td3", "embedding.behaviour=brownian", "embedding.behaviour=brownian is not one of"),
+    case("dyne_td3", "embedding.ou_theta=0", "embedding.ou_theta=0.0 must be > 0"),
+    case("dyne_td3", "embedding.ou_theta=1.5", "embedding.ou_theta=1.5 must be <= 1"),
+    case("dyne_td3", "embedding.ou_sigma=0", "embedding.ou_sigma=0.0 must be > 0"),
+    case("dyne_td3", "embedding.ou_sigma=nan", "embedding.ou_sigma=nan must be a finite number"),
+    case("train_embedding", "embedding.behaviour=ou embedding.ou_theta=-1", "ou_theta=-1.0"),
+    case("dyne_td3", "agent.latent_box=median", "agent.latent_box=median is not one of"),
+    case("dyne_td3", "agent.latent_quantile=0", "agent.latent_quantile=0.0 must be > 0"),
+    case("dyne_td3", "agent.latent_quantile=1.5", "agent.latent_quantile=1.5 must be <= 1"),
+    case(
+        "dyne_td3",
+        "agent.latent_box=quantile agent.latent_quantile=0.9995",
+        "agent.latent_quantile=0.9995 must be in (0, 1] and a multiple of 0.001",
+    ),
+    case(
+        "dyne_td3",
+        "agent=td3 agent.latent_box=quantile",
+        "agent.latent_box=quantile bounds DynE-TD3's latent actions, and agent=td3 has none",
+    ),
     # Issue 13: a wrong type or an unknown key, refused by Hydra while it composes.
     case("dyne_td3", "iso=iso iso.decoder_coeff=abc", "iso.decoder_coeff", status=1),
     case("dyne_td3", "env.typo=3", "typo", status=1),
+    case("dyne_td3", "obs=pixels embedding.behaviour=ou", "behaviour", status=1),  # states only
 ]
 
 

@@ -15,6 +15,7 @@ from dyne_torchrl.agents import make_agent
 from dyne_torchrl.builders import make_replay_buffer, make_rl_env
 from dyne_torchrl.modules.action_embedding import ActionDecoder
 from dyne_torchrl.modules.agents import Critic
+from dyne_torchrl.modules.latent_box import latent_quantiles
 
 B, OBS, LATENT, K, MAX_E = 64, 11, 2, 4, 3.0
 CPU = torch.device("cpu")
@@ -40,14 +41,27 @@ def _batch(seed):
     )
 
 
+def _asymmetric_latent_quantiles():
+    """The quantile table of a latent sample whose dimensions differ in spread and centre."""
+    g = torch.Generator().manual_seed(7)
+    latents = torch.randn(5000, LATENT, generator=g) * torch.tensor([0.5, 1.5])
+    return latent_quantiles(latents + torch.tensor([0.4, -0.3]))
+
+
+@pytest.mark.parametrize("box", ["max", "quantile"])
 @pytest.mark.parametrize("implementation", ["lean", "torchrl"])
-def test_optimized_update_matches_a_straightforward_one(implementation):
+def test_optimized_update_matches_a_straightforward_one(implementation, box):
+    """Both updates against eq. 4-5 written out, in the reference's box [-max_e, max_e]^d and
+    in a per-dimension, asymmetric quantile box (agent.latent_box=quantile)."""
+    overrides = ["cache_dir=.", f"agent.update={implementation}", f"agent.latent_box={box}"]
     with initialize_config_dir(config_dir=CONF_DIR, version_base=None):
-        cfg = compose(
-            config_name="config", overrides=["cache_dir=.", f"agent.update={implementation}"]
-        )
+        cfg = compose(config_name="config", overrides=[*overrides, "agent.latent_quantile=0.9"])
     decoder = ActionDecoder(2, K)
-    decoder.set_latent_stats(torch.zeros(2), torch.ones(2), MAX_E)
+    decoder.set_latent_stats(torch.zeros(2), torch.ones(2), MAX_E, _asymmetric_latent_quantiles())
+    low, high = torch.full((LATENT,), -MAX_E), torch.full((LATENT,), MAX_E)
+    if box == "quantile":  # the levels 0.05 and 0.95: rows 100 and 1900 of the table
+        low, high = decoder.latent_quantiles[100], decoder.latent_quantiles[1900]
+        assert (high - low < 2 * MAX_E).all() and not torch.allclose(low, -high)
     torch.manual_seed(0)
     agent = make_agent(cfg, make_rl_env(cfg, decoder), make_replay_buffer(cfg, CPU), CPU, decoder)
     loss = agent.loss
@@ -67,14 +81,16 @@ def test_optimized_update_matches_a_straightforward_one(implementation):
         [p for c in critics for p in c.parameters()], lr=cfg.agent.lr_critic
     )
     gamma, tau = cfg.agent.gamma, cfg.agent.tau
-    sigma, clip = cfg.agent.policy_noise * MAX_E / K, cfg.agent.noise_clip
+    # The target smoothing std: policy_noise times the box's half-width (max_e), over k.
+    sigma, clip = cfg.agent.policy_noise * (high - low) / 2 / K, cfg.agent.noise_clip
 
     def plain_update(batch, index):
         s, w, i = batch["observation"], batch["latent_action"], batch["plan_step"].float()
         noise = (torch.randn_like(w) * sigma).clamp(-clip, clip)
         with torch.no_grad():  # eq. 4, bootstrapping at the plan boundary with i = 0
             s2 = batch["next", "observation"]
-            w2 = (actor_t(s2) + noise).clamp(-MAX_E, MAX_E)
+            w2 = torch.max(torch.min(actor_t(s2) + noise, high), low)
+            assert ((actor_t(s2) >= low) & (actor_t(s2) <= high)).all()
             zero = torch.zeros(B, 1)
             q2 = torch.min(critics_t[0](s2, w2, zero), critics_t[1](s2, w2, zero))
             alive = 1 - batch["next", "terminated"].float()

@@ -4,9 +4,9 @@ Each field's metadata (:mod:`dyne_torchrl.config.schema`) gives the allowed valu
 the range of a number (every number must also be finite: ``nan`` and ``inf`` are refused), and
 whether a count is a whole number (``total_steps=1e6`` is read as 1000000, ``2.5`` is refused).
 :func:`check_config` checks them and the rules across groups (which envs render pixels, which
-embedding each agent needs from pixels, ``iso.latent_metric`` against ``iso.target``, a cache and
-run directory that can be made and written). The scripts run it before any dataset, embedding or
-output directory is made.
+embedding each agent needs from pixels, ``iso.latent_metric`` against ``iso.target``, DynE-TD3's
+latent box, a cache and run directory that can be made and written). The scripts run it before
+any dataset, embedding or output directory is made.
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ from dyne_torchrl.config.schema import (
     NuSweepJobSchema,
     SacConfigSchema,
 )
+from dyne_torchrl.objectives.iso_settings import IsoSettings
 
 # The logger the warnings have always named (the schema and checks were one module).
 log = logging.getLogger("dyne_torchrl.config")
@@ -193,17 +194,16 @@ def _cross_group_problems(cfg: DictConfig, refused: set[str]) -> list[str]:
     problems = [] if refused.intersection(names) else observation_problems(cfg, agent)
     kind, target, metric = (setting(f"iso.{name}") for name in ("kind", "target", "latent_metric"))
     if None not in (kind, target, metric) and agent not in RAW_ACTION_AGENTS:
-        from dyne_torchrl.embedding.config import ActionEmbeddingSettings
-
-        try:  # the embedding's own rule (ActionEmbeddingSettings.__post_init__)
-            iso = {"target": target, "latent_metric": metric}
-            ActionEmbeddingSettings(task=setting("env.name"), iso=iso)
+        try:  # the regularizer's own rule across its settings (IsoSettings.__post_init__)
+            IsoSettings(kind=kind, target=target, latent_metric=metric)
         except ValueError as error:
             problems.append(str(error).rstrip("."))
     for key, limit, why in _AT_MOST:
         value, bound = setting(key), setting(limit)
         if None not in (value, bound) and value > bound:
             problems.append(f"{key}={value} must be <= {limit}={bound}: {why}")
+    box, quantile = setting("agent.latent_box"), setting("agent.latent_quantile")
+    problems += latent_box_problems(box, quantile, agent)
     image_size = setting("obs.image_size")
     if setting("obs.name") == "pixels" and image_size is not None and image_size % 16:
         problems.append(
@@ -217,6 +217,26 @@ def _cross_group_problems(cfg: DictConfig, refused: set[str]) -> list[str]:
         )
     for key in ("cache_dir", "out"):
         problems += _directory_setting_problems(cfg, key)
+    return problems
+
+
+def latent_box_problems(box: str | None, quantile: float | None, agent: str | None) -> list[str]:
+    """What is wrong with ``agent.latent_box`` and ``agent.latent_quantile`` (None: a setting
+    refused on its own, or absent). The quantile box bounds DynE-TD3's latents alone, and reads
+    its levels from the decoder's table (:mod:`dyne_torchrl.modules.latent_box`)."""
+    problems = []
+    if box == "quantile" and agent is not None and agent != "dyne_td3":
+        problems.append(
+            f"agent.latent_box=quantile bounds DynE-TD3's latent actions, and agent={agent} has "
+            "none: drop agent.latent_box, or use agent=dyne_td3"
+        )
+    if box == "quantile" and quantile is not None:
+        from dyne_torchrl.modules.latent_box import quantile_rows
+
+        try:
+            quantile_rows(quantile)
+        except ValueError as error:
+            problems.append(str(error))
     return problems
 
 

@@ -84,8 +84,8 @@ def variant_name(cfg: DictConfig | Mapping[str, Any]) -> str:
     notes = []
     if iso_kind is not None:
         maps = {"decoder": ("decoder",), "both": ("encoder", "decoder"), "encoder": ("encoder",)}
-        for stage in ("decoder", "encoder"):
-            value = get(f"iso.{stage}_coeff")
+        weights = {"decoder": get("iso.decoder_coeff"), "encoder": get("iso.encoder_coeff")}
+        for stage, value in weights.items():
             if stage in maps[target] and value is not None and value != PAPER_COEFFS[stage]:
                 notes.append(f"ν_{stage[0]}={float(value):g}")
         if get("iso.reduction", "mean") != "mean":

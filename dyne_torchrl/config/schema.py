@@ -19,6 +19,14 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
+from dyne_torchrl.objectives.iso_settings import (
+    ISO_TARGETS,
+    KINDS,
+    LATENT_METRICS,
+    REDUCTIONS,
+    SAMPLINGS,
+)
+
 #: A count (steps, sizes, epochs, widths): a whole number, which people write as ``1e6`` too.
 #: OmegaConf's int nodes refuse every float, so counts are untyped in the schema;
 #: :func:`check_config` refuses what is not a whole number and makes ``1e6`` the int 1000000.
@@ -145,19 +153,25 @@ class AgentSchema:
     cudagraphs: bool = False
     features: Count = field(default=100, metadata=COUNT)  # pixel_td3: conv encoder output size
     encoder_hidden: Count = field(default=400, metadata=COUNT)  # pixel_td3: its head's width
+    # dyne_td3: the latent box, [-max_e, max_e]^d (max) or the data latents' quantiles at the
+    # levels (1 - q) / 2 and (1 + q) / 2 per dimension (quantile, q = latent_quantile, a
+    # multiple of 0.001): dyne_torchrl.modules.latent_box.
+    latent_box: str = choice("max", "max", "quantile")
+    latent_quantile: float = fraction(0.99)
 
 
 @dataclass
 class IsoSchema:
     """``iso``: the isometric regularizer (eq. 8, 10 with 11-13); ``kind: null`` is none."""
 
-    kind: str | None = choice(None, None, "iso", "log", "harmonic", "relaxed")
-    target: str = choice("decoder", "decoder", "encoder", "both")
+    # The choices of IsoSettings, which the embedding stages and IsometricLoss receive.
+    kind: str | None = choice(None, None, *KINDS)
+    target: str = choice("decoder", *ISO_TARGETS)
     decoder_coeff: float = non_negative(1e-4)
     encoder_coeff: float = non_negative(1e-3)
-    sampling: str = choice("data", "data", "mixup", "box")
-    reduction: str = choice("mean", "mean", "sum")
-    latent_metric: str = choice("auto", "auto", "whitened", "raw")
+    sampling: str = choice("data", *SAMPLINGS)
+    reduction: str = choice("mean", *REDUCTIONS)
+    latent_metric: str = choice("auto", *LATENT_METRICS)
 
 
 @dataclass
@@ -175,7 +189,8 @@ def _settings_schema(name: str, config_class: type, group_option: str, renamed: 
     option's ``name`` and the ``renamed`` settings' old names (null, so that
     :func:`check_config` can point a user of one to the new name).
 
-    Every number must be ``> 0`` if it is in ``_POSITIVE``, else ``>= 0``.
+    Every number must be ``> 0`` if it is in ``_POSITIVE``, in (0, 1] if it is in
+    ``_FRACTIONS``, else ``>= 0``.
     """
     hints = typing.get_type_hints(config_class)
     outside = {"task", "seed", "episode_steps", "iso", "image_size", "frame_stack"}
@@ -186,6 +201,8 @@ def _settings_schema(name: str, config_class: type, group_option: str, renamed: 
         kind, metadata = hints[item.name], {}
         if kind in (int, float) or kind == (int | None):
             bound = {"above": 0} if item.name in _POSITIVE else {"low": 0}
+            if item.name in _FRACTIONS:
+                bound = {"above": 0, "high": 1}
             integer = kind is not float
             metadata = number(**bound, integer=integer, nullable=kind == (int | None)).metadata
             kind = Count if integer else kind
@@ -215,10 +232,19 @@ _POSITIVE = {
     "state_embed_dim",
     "predicted_frames",
     "kl_period",
+    "ou_sigma",
 }
 
 
-_CHOICES = {"norm": ("reference", "squared"), "predictor_state": ("reference", "real")}
+#: The OU behaviour's mean reversion per step: 1 is white noise, above 1 the process alternates.
+_FRACTIONS = {"ou_theta"}
+
+
+_CHOICES = {
+    "norm": ("reference", "squared"),
+    "predictor_state": ("reference", "real"),
+    "behaviour": ("uniform", "ou"),  # dyne_torchrl.data.windows.BEHAVIOURS
+}
 
 
 @dataclass

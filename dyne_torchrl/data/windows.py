@@ -1,6 +1,10 @@
 """Random-behaviour datasets of k-step windows, the training data of the DynE embedding (SPEC §2).
 
-The behaviour policy draws every raw action uniformly from the action box. Each episode of
+The behaviour policy (``embedding.behaviour``) draws every raw action uniformly from the action
+box (``uniform``, the reference's), or follows an Ornstein-Uhlenbeck process per env and action
+dimension, clipped to the box (``ou``, :class:`OrnsteinUhlenbeckBehaviour`): temporally correlated
+actions, whose windows hold a torque for several steps where independent uniform draws average
+out within a window (see ``OU_THETA`` for what it does to HalfCheetah). Each episode of
 ``episode_steps`` steps is cut into consecutive windows of ``k`` actions; a window holds the
 actions ``a_{1:k}`` and the ``k + 1`` physical states ``s_t .. s_{t+k}`` (``qpos ++ qvel``, not
 the observation).
@@ -25,7 +29,8 @@ from pathlib import Path
 from typing import Any, Literal
 
 import torch
-from tensordict import TensorDict
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModuleBase
 from tqdm import tqdm
 
 from dyne_torchrl.cache import build_or_load
@@ -35,6 +40,19 @@ from dyne_torchrl.envs import GYM_TASKS, make_env
 FORMAT_VERSION = 1
 
 PredictorState = Literal["reference", "real"]
+
+#: ``embedding.behaviour``: the random behaviours that can generate the windows.
+BEHAVIOURS = ("uniform", "ou")
+
+# embedding.behaviour=ou's defaults. theta = 0.25 = 1 / k: an action keeps its sign for about a
+# window (lag-1 autocorrelation 0.75), so that a window holds a sustained torque instead of white
+# noise; sigma = 1 gives a stationary std of 1.51 (ou_stationary_std), so that about half the
+# actions sit at the box's bounds: bang-bang pushes that drive the body hard, not nudge it.
+# Measured on HalfCheetah-v5 (24 episodes of 1000 steps, against uniform actions): the torso's
+# pitch spans 4.1 rad (uniform: 2.5) and the cheetah lies on its back 89% of the time (23%), at a
+# forward speed like uniform's (mean |vx| 0.47 m/s, 0.57): far from rest in pose, not in speed.
+OU_THETA = 0.25
+OU_SIGMA = 1.0
 
 
 def delta_code(states: torch.Tensor) -> torch.Tensor:
@@ -74,16 +92,82 @@ def cut_windows(
     return window_states.flatten(0, 1), window_actions.flatten(0, 1)
 
 
-def generate_windows(
-    task: str, *, k: int, size: int, seed: int, num_envs: int = 100, episode_steps: int = 100
-) -> TensorDict:
-    """Rolls ``task`` with uniform random actions and returns the raw windows.
+def ou_step(x: torch.Tensor, noise: torch.Tensor, theta: float, sigma: float) -> torch.Tensor:
+    """One step of the Ornstein-Uhlenbeck process, discretized with dt = 1 (one env step):
+    ``x_{t+1} = x_t - theta x_t + sigma eps_t``, ``eps_t = noise ~ N(0, 1)``.
 
-    Episodes are rolled ``num_envs`` at a time (a batched env), ``episode_steps`` steps a round.
-    An episode that ends earlier (Hopper terminates) is cut there and a new one starts; windows
-    never cross an episode end (the last ``length mod k`` steps of each episode are dropped). The
-    env and the action draws are seeded from ``seed`` inside a forked RNG, so the result depends
-    on the arguments only and the caller's global RNG is left untouched.
+    Its lag-1 autocorrelation is ``1 - theta`` and its stationary std
+    :func:`ou_stationary_std`.
+    """
+    return x - theta * x + sigma * noise
+
+
+def ou_stationary_std(theta: float, sigma: float) -> float:
+    """The stationary std of :func:`ou_step`'s process: ``sigma / sqrt(2 theta - theta^2)``
+    (from ``Var = (1 - theta)^2 Var + sigma^2``)."""
+    return sigma / math.sqrt(2 * theta - theta**2)
+
+
+class OrnsteinUhlenbeckBehaviour(TensorDictModuleBase):
+    """``embedding.behaviour=ou``: ``a_t = clip(x_t, low, high)`` with ``x`` an Ornstein-Uhlenbeck
+    process (:func:`ou_step`) per env and action dimension.
+
+    ``x`` restarts at each episode start (``step_count == 0``) from a draw of the stationary
+    distribution ``N(0, ou_stationary_std^2)``, not from 0, so that every step of an episode has
+    the same marginal: no first steps near rest over-represented in the windows. The clip acts on
+    the action only; ``x`` itself is never clipped, so the process keeps its closed form.
+    Every draw comes from a generator seeded with ``seed``.
+
+    Args:
+        low, high: the action box, of the batched env's action shape ``(num_envs, A)``.
+        theta: mean reversion per step, in (0, 1]; 1 is white Gaussian noise.
+        sigma: the innovation's std, > 0.
+        seed: seeds the draws.
+    """
+
+    def __init__(
+        self, low: torch.Tensor, high: torch.Tensor, theta: float, sigma: float, seed: int
+    ) -> None:
+        super().__init__()
+        if not 0 < theta <= 1:
+            raise ValueError(f"ou_theta must be in (0, 1] (1: white noise), got {theta}.")
+        if not sigma > 0:
+            raise ValueError(f"ou_sigma must be > 0, got {sigma}.")
+        self.low, self.high, self.theta, self.sigma = low, high, theta, sigma
+        self.stationary_std = ou_stationary_std(theta, sigma)
+        self.generator = torch.Generator().manual_seed(seed)
+        self.x = torch.zeros(low.shape)
+        self.in_keys, self.out_keys = ["step_count"], ["action"]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        start = tensordict.get("step_count") == 0  # (num_envs, 1): a new episode
+        restart = torch.randn(self.x.shape, generator=self.generator) * self.stationary_std
+        noise = torch.randn(self.x.shape, generator=self.generator)
+        self.x = torch.where(start, restart, ou_step(self.x, noise, self.theta, self.sigma))
+        return tensordict.set("action", self.x.clamp(self.low, self.high))
+
+
+def generate_windows(
+    task: str,
+    *,
+    k: int,
+    size: int,
+    seed: int,
+    num_envs: int = 100,
+    episode_steps: int = 100,
+    behaviour: str = "uniform",
+    ou_theta: float = OU_THETA,
+    ou_sigma: float = OU_SIGMA,
+) -> TensorDict:
+    """Rolls ``task`` with random actions of ``behaviour`` and returns the raw windows.
+
+    ``uniform``: each action uniform in the action box; ``ou``: the
+    :class:`OrnsteinUhlenbeckBehaviour` of ``ou_theta`` and ``ou_sigma``. Episodes are rolled
+    ``num_envs`` at a time (a batched env), ``episode_steps`` steps a round. An episode that ends
+    earlier (Hopper terminates) is cut there and a new one starts; windows never cross an episode
+    end (the last ``length mod k`` steps of each episode are dropped). The env and the action
+    draws are seeded from ``seed`` inside a forked RNG, so the result depends on the arguments
+    only and the caller's global RNG is left untouched.
 
     Returns:
         a TensorDict of batch size ``[size]`` with ``"action_sequence"`` ``(k, A)`` and
@@ -93,6 +177,8 @@ def generate_windows(
     per_episode = episode_steps // k
     if per_episode == 0:
         raise ValueError(f"k={k} is longer than an episode ({episode_steps} steps).")
+    if behaviour not in BEHAVIOURS:
+        raise ValueError(f"behaviour must be one of {', '.join(BEHAVIOURS)}, got {behaviour!r}.")
     gym = task in GYM_TASKS
     state_key = "observation" if gym else "physics_state"
     num_envs = min(num_envs, math.ceil(size / per_episode))
@@ -110,10 +196,14 @@ def generate_windows(
             physics_state=not gym,
             max_episode_steps=episode_steps,
         )
+        policy = None  # uniform: the rollout's own draws from the action spec
+        if behaviour == "ou":
+            space = env.action_spec.space
+            policy = OrnsteinUhlenbeckBehaviour(space.low, space.high, ou_theta, ou_sigma, seed)
         try:
             while count < size:
                 # Ended episodes are reset inside the rollout: the next row starts a new one.
-                rollout = env.rollout(episode_steps, break_when_any_done=False)
+                rollout = env.rollout(episode_steps, policy, break_when_any_done=False)
                 for row in rollout.unbind(0):
                     for first, last in episode_spans(row["next", "done"].reshape(-1)):
                         if last - first < k:
@@ -213,10 +303,23 @@ def training_view(
 
 
 def window_dataset_key(
-    task: str, *, k: int, size: int, seed: int, num_envs: int, episode_steps: int
+    task: str,
+    *,
+    k: int,
+    size: int,
+    seed: int,
+    num_envs: int,
+    episode_steps: int,
+    behaviour: str = "uniform",
+    ou_theta: float = OU_THETA,
+    ou_sigma: float = OU_SIGMA,
 ) -> dict[str, Any]:
-    """Everything that determines a window dataset's content (the cache key)."""
-    return {
+    """Everything that determines a window dataset's content (the cache key).
+
+    ``policy`` names the behaviour; the OU parameters enter only with ``behaviour="ou"``, so that
+    the uniform datasets made before the behaviour was a setting keep their keys.
+    """
+    key = {
         "format": FORMAT_VERSION,
         "task": task,
         "k": k,
@@ -225,8 +328,11 @@ def window_dataset_key(
         "num_envs": num_envs,
         "episode_steps": episode_steps,
         "obs": "physics_state",
-        "policy": "uniform",
+        "policy": behaviour,
     }
+    if behaviour == "ou":
+        key.update(ou_theta=ou_theta, ou_sigma=ou_sigma)
+    return key
 
 
 def make_window_dataset(
@@ -237,6 +343,9 @@ def make_window_dataset(
     seed: int = 0,
     num_envs: int = 100,
     episode_steps: int = 100,
+    behaviour: str = "uniform",
+    ou_theta: float = OU_THETA,
+    ou_sigma: float = OU_SIGMA,
     predictor_state: PredictorState = "reference",
     cache_dir: str | os.PathLike | None = None,
 ) -> WindowDataset:
@@ -244,18 +353,25 @@ def make_window_dataset(
 
     With ``cache_dir``, the dataset is stored as a memory-mapped TensorDict in
     ``<cache_dir>/windows-<hash of the settings>`` and a later call with the same settings
-    reuses it. ``predictor_state`` only changes the derived view, not the stored data.
+    reuses it. ``behaviour``, ``ou_theta`` and ``ou_sigma``: see :func:`generate_windows`.
+    ``predictor_state`` only changes the derived view, not the stored data.
     """
     if predictor_state not in ("reference", "real"):
         raise ValueError(f"predictor_state must be 'reference' or 'real', got {predictor_state!r}.")
-    key = window_dataset_key(
-        task, k=k, size=size, seed=seed, num_envs=num_envs, episode_steps=episode_steps
-    )
+    settings = {
+        "k": k,
+        "size": size,
+        "seed": seed,
+        "num_envs": num_envs,
+        "episode_steps": episode_steps,
+        "behaviour": behaviour,
+        "ou_theta": ou_theta,
+        "ou_sigma": ou_sigma,
+    }
+    key = window_dataset_key(task, **settings)
 
     def generate() -> TensorDict:
-        raw = generate_windows(
-            task, k=k, size=size, seed=seed, num_envs=num_envs, episode_steps=episode_steps
-        )
+        raw = generate_windows(task, **settings)
         stats = whiten_windows(raw)
         return TensorDict({"windows": raw, "stats": stats})
 

@@ -2,9 +2,11 @@
 
 An artifact holds the networks' ``<name>.pt`` state dicts, ``config.yaml`` (the settings),
 ``metrics.json`` (training figures) and ``geometry.json``
-(:mod:`dyne_torchrl.embedding.diagnostics`). The artifact itself (its key, manifest, checksums
-and atomic publication) is :mod:`dyne_torchrl.cache`'s; the stage that trains the shared decoder
-artifact is :func:`dyne_torchrl.embedding.stages.cached_decoder`.
+(:mod:`dyne_torchrl.embedding.diagnostics`); a decoder artifact also ``latent_quantiles.pt``, the
+quantile table of its whitened data latents (:mod:`dyne_torchrl.modules.latent_box`). The
+artifact itself (its key, manifest, checksums and atomic publication) is
+:mod:`dyne_torchrl.cache`'s; the stage that trains the shared decoder artifact is
+:func:`dyne_torchrl.embedding.stages.cached_decoder`.
 """
 
 from __future__ import annotations
@@ -23,6 +25,10 @@ from dyne_torchrl.modules.action_embedding import ActionDecoder
 
 #: The file of an encoder or decoder artifact that holds its geometry.
 GEOMETRY = "geometry.json"
+
+#: The file of a decoder artifact that holds the quantile table of its latents: apart from
+#: ``decoder.pt``, whose state dict keeps the layout of the artifacts made before it existed.
+LATENT_QUANTILES = "latent_quantiles.pt"
 
 
 def save_stage(
@@ -44,6 +50,22 @@ def read_geometry(path: Path, measure: Callable[[], dict[str, float]]) -> dict[s
     (measured again at each load: a finished artifact is never rewritten)."""
     file = path / GEOMETRY
     return json.loads(file.read_text()) if file.exists() else measure()
+
+
+def write_latent_quantiles(path: Path, decoder: ActionDecoder) -> None:
+    torch.save(decoder.latent_quantiles.cpu(), path / LATENT_QUANTILES)
+
+
+def read_latent_quantiles(
+    path: Path, compute: Callable[[], torch.Tensor], device: torch.device
+) -> torch.Tensor:
+    """The latent quantile table a decoder artifact stored, or ``compute()`` for one made
+    before artifacts did (computed again at each load, from the stored encoder and the cached
+    windows: a finished artifact is never rewritten)."""
+    file = path / LATENT_QUANTILES
+    if not file.exists():
+        return compute()
+    return torch.load(file, map_location=device, weights_only=True)
 
 
 def read_metrics(path: Path) -> dict[str, Any]:

@@ -15,8 +15,7 @@ share one encoder and differ only in their decoder.
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -27,22 +26,17 @@ from dyne_torchrl.data.pixel_windows import (
     make_pixel_window_dataset,
     pixel_window_dataset_key,
 )
-from dyne_torchrl.data.windows import WindowDataset, make_window_dataset, window_dataset_key
+from dyne_torchrl.data.windows import (
+    OU_SIGMA,
+    OU_THETA,
+    WindowDataset,
+    make_window_dataset,
+    window_dataset_key,
+)
+from dyne_torchrl.objectives.iso_settings import IsoSettings
 
 #: Bump when training changes in a way that makes old model artifacts stale.
 FORMAT_VERSION = 1
-
-#: Which maps each value of ``iso.target`` regularizes.
-ISO_TARGETS = {"decoder": ("decoder",), "encoder": ("encoder",), "both": ("encoder", "decoder")}
-
-#: ``iso.latent_metric``: the metric of the latent space in which isometry is measured.
-#: ``whitened``: the identity on the decoder's input ``w = (z - m) / s`` (the seed's code, which
-#: regularizes the decoder alone); ``raw``: the identity on the encoder's output ``z``, the only
-#: latent metric known while the encoder trains (its statistics come after), so the decoder then
-#: uses ``G = diag(s^2)`` on ``w``, the pullback of that metric. ``auto`` picks ``whitened`` for
-#: ``iso.target=decoder`` and ``raw`` when the encoder is regularized (alone or with the decoder,
-#: iso-enc), so that both maps of iso-enc are isometric in one metric.
-LATENT_METRICS = ("auto", "whitened", "raw")
 
 #: The action box of every task is [-1, 1]^action_dim: the encoder's "box" sampling range for
 #: the isometric loss.
@@ -96,8 +90,9 @@ class ActionEmbeddingSettings:
             statistics stay ``seed``'s: the ν = 0 draws that a variant's effect is measured
             against (what decoder noise alone does to a run). Part of the decoder's cache key
             only when set, so the keys of earlier artifacts hold.
-        iso: the ``iso`` config group as a dict (``kind``, ``target``, ``decoder_coeff``,
-            ``encoder_coeff``, ``sampling``, ...), or None when ``iso.kind`` is null.
+        iso: the isometric regularizer
+            (:class:`~dyne_torchrl.objectives.iso_settings.IsoSettings`), or None for none; a
+            mapping of its settings (a dict, the ``iso`` group) is converted to it.
     """
 
     task: str
@@ -118,26 +113,11 @@ class ActionEmbeddingSettings:
     norm: str = "reference"
     stats_batches: int = 1000
     decoder_seed: int | None = None
-    iso: Mapping[str, Any] | None = None
+    iso: IsoSettings | None = None
 
     def __post_init__(self) -> None:
-        if self.iso is None:
-            return
-        if self.iso.get("target") not in ISO_TARGETS:
-            raise ValueError(
-                f"iso.target must be one of {sorted(ISO_TARGETS)}, got {self.iso.get('target')!r}."
-            )
-        metric = self.iso.get("latent_metric", "auto")
-        if metric not in LATENT_METRICS:
-            raise ValueError(
-                f"iso.latent_metric must be one of {list(LATENT_METRICS)}, got {metric!r}."
-            )
-        if metric == "whitened" and "encoder" in ISO_TARGETS[self.iso["target"]]:
-            raise ValueError(
-                f"iso.latent_metric=whitened cannot apply to the encoder (iso.target="
-                f"{self.iso['target']}): its whitening is known only after it is trained. Use "
-                "iso.latent_metric=raw (or auto)."
-            )
+        # The one conversion, checked by IsoSettings: a dict is accepted for convenience.
+        object.__setattr__(self, "iso", IsoSettings.coerce(self.iso))
 
     @classmethod
     def from_hydra(cls, cfg: DictConfig):
@@ -145,11 +125,9 @@ class ActionEmbeddingSettings:
         return cls(**hydra_settings(cfg))
 
     def latent_metric(self) -> str:
-        """``"whitened"`` or ``"raw"``: ``iso.latent_metric`` with ``auto`` resolved."""
-        metric = "auto" if self.iso is None else self.iso.get("latent_metric", "auto")
-        if metric != "auto":
-            return metric
-        return "whitened" if self.iso is None or self.iso["target"] == "decoder" else "raw"
+        """``"whitened"`` or ``"raw"``: ``iso.latent_metric`` with ``auto`` resolved
+        (``"whitened"`` without a regularizer)."""
+        return "whitened" if self.iso is None else self.iso.resolved_latent_metric()
 
     def without_decoder_iso(self):
         """The same embedding with ``nu_d = 0``: the decoder the regularized one is compared
@@ -158,12 +136,12 @@ class ActionEmbeddingSettings:
             return self
         iso = None
         if self.iso_for("encoder") is not None:
-            iso = {**self.iso, "target": "encoder", "latent_metric": "raw"}
+            iso = replace(self.iso, target="encoder", latent_metric="raw")
         return replace(self, iso=iso)
 
-    def iso_for(self, target: str) -> Mapping[str, Any] | None:
+    def iso_for(self, target: str) -> IsoSettings | None:
         """The iso settings if they regularize ``target`` (``"encoder"``/``"decoder"``)."""
-        if self.iso is None or target not in ISO_TARGETS[self.iso["target"]]:
+        if self.iso is None or not self.iso.regularizes(target):
             return None
         return self.iso
 
@@ -177,16 +155,15 @@ class ActionEmbeddingSettings:
         iso = self.iso_for(target)
         if iso is None:
             return None
-        other = "decoder" if target == "encoder" else "encoder"
-        key = {"sampling": "data"}  # IsometricLoss's default, so that omitting it is the same
-        key.update({k: v for k, v in iso.items() if k not in ("target", f"{other}_coeff")})
+        other_coeff = "decoder_coeff" if target == "encoder" else "encoder_coeff"
+        key = {k: v for k, v in asdict(iso).items() if k not in ("target", other_coeff)}
         # Settings added later enter a key only away from their defaults, so that the
         # artifacts made before they existed keep their keys.
-        key.pop("latent_metric", None)
+        key.pop("latent_metric")
         if target == "decoder" and self.latent_metric() == "raw":
             key["latent_metric"] = "raw"  # the encoder is always measured in raw z
-        if key.get("reduction", "mean") == "mean":
-            key.pop("reduction", None)
+        if key["reduction"] == "mean":
+            key.pop("reduction")
         return key
 
     def _dataset_settings(self) -> dict[str, Any]:
@@ -240,12 +217,24 @@ class StateEmbeddingSettings(ActionEmbeddingSettings):
         embed_dim: the latent size of e_a and d_a; None is DynE's, the action dimension (a k x A
             sequence compressed to A numbers); up to ``k * action_dim``, no compression. In the
             encoder's key only when set, so the keys of earlier artifacts hold.
+        behaviour: the random behaviour of the windows: ``"uniform"`` (the reference's) or
+            ``"ou"``, an Ornstein-Uhlenbeck process of ``ou_theta`` and ``ou_sigma``
+            (:func:`~dyne_torchrl.data.windows.generate_windows`). The dataset's key, hence the
+            encoder's and the decoder's, holds them only for ``"ou"``, so the keys of earlier
+            artifacts hold.
     """
 
     encoder_epochs: int = 50
     alpha: float = 1e-4
     predictor_state: str = "reference"
     embed_dim: int | None = None
+    behaviour: str = "uniform"
+    ou_theta: float = OU_THETA
+    ou_sigma: float = OU_SIGMA
+
+    def _dataset_settings(self) -> dict[str, Any]:
+        behaviour = {"behaviour": self.behaviour, "ou_theta": self.ou_theta}
+        return {**super()._dataset_settings(), **behaviour, "ou_sigma": self.ou_sigma}
 
     def data_key(self) -> dict[str, Any]:
         return window_dataset_key(self.task, **self._dataset_settings())
@@ -340,17 +329,18 @@ class PixelEmbeddingSettings(ActionEmbeddingSettings):
 
 def hydra_settings(cfg: DictConfig) -> dict[str, Any]:
     """The embedding settings a Hydra config holds: the ``embedding`` group, the task, its
-    episode length and the seed, and the ``iso`` group (None when it regularizes nothing)."""
+    episode length and the seed, and the ``iso`` group as
+    :class:`~dyne_torchrl.objectives.iso_settings.IsoSettings` (None when it regularizes
+    nothing)."""
     embedding = OmegaConf.to_container(cfg.embedding, resolve=True)
     embedding.pop("name", None)  # the group's option, not a setting
     for old, new in RENAMED_SETTINGS.items():
         if embedding.pop(old, None) is not None:
             raise ValueError(f"embedding.{old} was renamed: use embedding.{new}")
-    iso = OmegaConf.to_container(cfg.iso, resolve=True) if "iso" in cfg else None
     return {
         "task": cfg.env.name,
         "seed": cfg.seed,
         "episode_steps": cfg.env.max_episode_steps,
-        "iso": iso if iso and iso.get("kind") is not None else None,
+        "iso": IsoSettings.coerce(cfg.iso) if "iso" in cfg else None,
         **embedding,
     }

@@ -48,18 +48,18 @@ def sweep_configs(
     """``(kind, nu, config)``: the ``nu = 0`` config first, then every kind at every ``nu``."""
     if target not in SWEPT_MAP:
         raise ValueError(f"iso.target must be one of {sorted(SWEPT_MAP)}, got {target!r}.")
-    iso = dict(base.iso or {})
-    if not iso:
+    iso = base.iso
+    if iso is None:
         raise ValueError("The sweep needs an iso group to vary: pass iso=iso (or log, harmonic).")
     if any(nu < 0 or not math.isfinite(nu) for nu in coeffs):
         raise ValueError(f"Every nu must be finite and >= 0, got {list(coeffs)}.")
-    swept = f"{SWEPT_MAP[target]}_coeff"
     # nu = 0 on the swept map: iso-enc keeps its decoder term (only nu_e is swept).
-    zero = None if target != "both" else {**iso, "kind": kinds[0], "target": "decoder"}
+    zero = None if target != "both" else replace(iso, kind=kinds[0], target="decoder")
     yield None, 0.0, replace(base, iso=zero)
     for kind in kinds:
         for nu in coeffs:
-            yield kind, nu, replace(base, iso={**iso, "kind": kind, "target": target, swept: nu})
+            weight = {"encoder_coeff" if SWEPT_MAP[target] == "encoder" else "decoder_coeff": nu}
+            yield kind, nu, replace(base, iso=replace(iso, kind=kind, target=target, **weight))
 
 
 def geometry_rows(

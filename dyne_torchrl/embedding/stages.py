@@ -26,8 +26,10 @@ from dyne_torchrl.data.windows import WindowDataset
 from dyne_torchrl.embedding.artifact import (
     load_decoder_artifact,
     read_geometry,
+    read_latent_quantiles,
     save_stage,
     write_geometry,
+    write_latent_quantiles,
 )
 from dyne_torchrl.embedding.config import (
     ACTION_BOUND,
@@ -36,6 +38,7 @@ from dyne_torchrl.embedding.config import (
 )
 from dyne_torchrl.embedding.fit import Stage, WindowBatches, fit, forked_rng
 from dyne_torchrl.modules.action_embedding import ActionDecoder, ActionEncoder, DynamicsPredictor
+from dyne_torchrl.modules.latent_box import latent_quantiles
 from dyne_torchrl.objectives.decoder import DecoderLoss
 from dyne_torchrl.objectives.dyne import DynELoss
 from dyne_torchrl.objectives.isometric import IsometricLoss
@@ -64,26 +67,18 @@ def isometric_losses(
     iso = config.iso_for(target)
     if iso is None:
         return []
-    metric_in = None
-    if target == "decoder":
-        metric_in = decoder_metric(config, map_module)
-    return [
-        IsometricLoss(
-            map_module,
-            kind=iso["kind"],
-            coeff=iso[f"{target}_coeff"],
-            metric_in=metric_in,
-            sampling=iso.get("sampling", "data"),
-            reduction=iso.get("reduction", "mean"),
-            bound=bound,
-            write_output=write_output and iso.get("sampling", "data") == "data",
-        )
-    ]
+    metric_in = decoder_metric(config, map_module) if target == "decoder" else None
+    write_output = write_output and iso.sampling == "data"
+    loss = IsometricLoss.from_settings(
+        map_module, iso, target, metric_in=metric_in, bound=bound, write_output=write_output
+    )
+    return [loss]
 
 
 def decoder_metric(config: ActionEmbeddingSettings, decoder: ActionDecoder) -> torch.Tensor | None:
-    """``G`` on the decoder's input ``w`` for ``iso.latent_metric`` (see ``LATENT_METRICS``):
-    None (identity) when whitened, ``diag(s^2)`` (the raw latent's metric) when raw."""
+    """``G`` on the decoder's input ``w`` for ``iso.latent_metric`` (see
+    :data:`~dyne_torchrl.objectives.iso_settings.LATENT_METRICS`): None (identity) when
+    whitened, ``diag(s^2)`` (the raw latent's metric) when raw."""
     if config.latent_metric() == "whitened":
         return None
     return torch.diag(decoder.latent_std.square())
@@ -124,16 +119,28 @@ def train_encoder(
 @torch.no_grad()
 def latent_statistics(
     encoder_mean: TensorDictModule, sample: Callable[[], TensorDict], batches: int
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Mean and std per latent dimension of the encoder's marginal, and ``max |w|``.
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Mean and std per latent dimension of the encoder's marginal, ``max |w|`` and the quantile
+    table of ``w``.
 
     ``w = (mu - mean) / std`` over ``batches`` data batches; the max over all dimensions bounds
-    the high-level action box.
+    the high-level action box of ``agent.latent_box=max``, the quantiles of each dimension
+    (:func:`~dyne_torchrl.modules.latent_box.latent_quantiles`, the same sample) that of
+    ``agent.latent_box=quantile``.
     """
     key = encoder_mean.out_keys[0]
     latents = torch.cat([encoder_mean(sample()).get(key) for _ in range(batches)])
     mean, std = latents.mean(0), latents.std(0)
-    return mean, std, ((latents - mean) / std).abs().max()
+    whitened = (latents - mean) / std
+    return mean, std, whitened.abs().max(), latent_quantiles(whitened)
+
+
+def statistics_batches(
+    config: ActionEmbeddingSettings, data: WindowDataset, device: torch.device
+) -> WindowBatches:
+    """The batches the decoder stage starts from: its latent statistics' sample, then (unless
+    ``decoder_seed`` redraws them) its training batches."""
+    return WindowBatches(data.windows, config.batch_size, config.seed, device)
 
 
 def decoder_stage(
@@ -145,7 +152,7 @@ def decoder_stage(
     """d_a, untrained but with its latent statistics, with eq. 3 (and eq. 10 when iso targets
     the decoder) against the frozen e_a."""
     encoder_mean = encoder.mean_map()
-    sampler = WindowBatches(data.windows, config.batch_size, config.seed, device)
+    sampler = statistics_batches(config, data, device)
     decoder = ActionDecoder(
         encoder.action_dim,
         config.k,
@@ -202,8 +209,10 @@ def cached_decoder(
     device: torch.device,
 ) -> tuple[ActionDecoder, dict[str, Any], Path, dict[str, Any]]:
     """d_a for the frozen ``encoder``: the artifact ``kind`` keyed by ``config.decoder_key()``,
-    read back or trained on ``windows()`` (called only then) and stored with ``measure``'s
-    geometry. Returns the decoder, its metrics, its directory and its geometry."""
+    read back or trained on ``windows()`` (called only then, or for an artifact made before the
+    latent quantiles were stored: :func:`~dyne_torchrl.embedding.artifact.read_latent_quantiles`)
+    and stored with ``measure``'s geometry. Returns the decoder, its metrics, its directory and
+    its geometry."""
 
     def build(path: Path) -> dict[str, Any]:
         data = windows()
@@ -212,11 +221,20 @@ def cached_decoder(
             decoder, metrics = train_decoder(config, encoder, data, device)
             metrics["seconds"] = time.perf_counter() - start
             save_stage(path, config, metrics, decoder=decoder)
+            write_latent_quantiles(path, decoder)
             write_geometry(path, measure(decoder))
         return {"action_dim": decoder.action_dim, "embed_dim": decoder.embed_dim}
 
+    def quantiles() -> torch.Tensor:
+        # The decoder stage's own sample (same batches, same encoder): its table, bit for bit
+        # on the device it was trained on.
+        sample = statistics_batches(config, windows(), device).sample
+        return latent_statistics(encoder.mean_map(), sample, config.stats_batches)[3]
+
     def load(path: Path, manifest: dict[str, Any]):
-        return load_decoder_artifact(path, manifest, config, device)
+        decoder, metrics, path = load_decoder_artifact(path, manifest, config, device)
+        decoder.latent_quantiles.copy_(read_latent_quantiles(path, quantiles, device))
+        return decoder, metrics, path
 
     decoder, metrics, path = build_or_load(cache_dir, kind, config.decoder_key(), build, load)
     return decoder, metrics, path, read_geometry(path, lambda: measure(decoder))

@@ -22,6 +22,8 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.modules import MLP
 
+from dyne_torchrl.modules.latent_box import QUANTILE_RESOLUTION
+
 
 def _selu_layers(
     in_features: int, out_features: int, hidden: int, n_hidden: int, activate_last: bool
@@ -160,6 +162,10 @@ class ActionDecoder(TensorDictModule):
     These statistics are registered buffers, so a saved ``state_dict`` is self-contained. They
     are NaN until :meth:`set_latent_stats` (or ``load_state_dict``) fills them, so that a decoder
     used without them fails loudly instead of silently assuming a standard normal latent.
+    ``latent_quantiles``, each dimension's quantiles of ``w`` for the per-dimension box
+    (:mod:`dyne_torchrl.modules.latent_box`), is a buffer too but not part of the state dict, so
+    that the state dicts of the decoders saved before it existed still load: the decoder
+    artifact stores it apart (``embedding.artifact``).
 
     Args:
         action_dim: size of one raw action.
@@ -191,19 +197,34 @@ class ActionDecoder(TensorDictModule):
         self.register_buffer("latent_mean", torch.full((embed_dim,), float("nan")))
         self.register_buffer("latent_std", torch.full((embed_dim,), float("nan")))
         self.register_buffer("max_embedding", torch.tensor(float("nan")))
+        quantiles = torch.full((QUANTILE_RESOLUTION + 1, embed_dim), float("nan"))
+        self.register_buffer("latent_quantiles", quantiles, persistent=False)
 
     @property
     def has_latent_stats(self) -> bool:
         """Whether the latent statistics have been set."""
         return not bool(self.latent_std.isnan().any() or self.max_embedding.isnan())
 
+    @property
+    def has_latent_quantiles(self) -> bool:
+        """Whether the quantiles of ``w`` have been set."""
+        return not bool(self.latent_quantiles.isnan().any())
+
     def set_latent_stats(
-        self, mean: torch.Tensor, std: torch.Tensor, max_embedding: torch.Tensor | float
+        self,
+        mean: torch.Tensor,
+        std: torch.Tensor,
+        max_embedding: torch.Tensor | float,
+        quantiles: torch.Tensor | None = None,
     ) -> None:
-        """Store the encoder's latent statistics (per-dimension mean and std, ``max |w|``)."""
+        """Store the encoder's latent statistics (per-dimension mean and std, ``max |w|``) and,
+        if given, the quantile table of ``w``
+        (:func:`~dyne_torchrl.modules.latent_box.latent_quantiles`)."""
         self.latent_mean.copy_(mean)
         self.latent_std.copy_(std)
         self.max_embedding.copy_(torch.as_tensor(max_embedding))
+        if quantiles is not None:
+            self.latent_quantiles.copy_(quantiles)
 
     def whiten(self, latent: torch.Tensor) -> torch.Tensor:
         """Map an encoder latent ``z`` to the decoder's input space ``w = (z - mean) / std``."""

@@ -125,19 +125,42 @@ class _MLPNetwork(nn.Module):
 
 
 class Actor(_MLPNetwork):
-    """Deterministic policy ``mu(s) = max_action * tanh(MLP(s))``."""
+    """Deterministic policy ``mu(s) = max_action * tanh(MLP(s))``, or ``center + max_action *
+    tanh(MLP(s))`` with a ``center``: the box ``[center - max_action, center + max_action]``.
 
-    def __init__(self, obs_dim: int, action_dim: int, max_action: float, hidden=(400, 300)):
+    ``max_action`` is a float (TD3's raw actions, the reference's latent box ``[-max_e,
+    max_e]^d``) or one half-width per dimension, ``center`` one per dimension (DynE-TD3's
+    ``agent.latent_box=quantile``, :class:`~dyne_torchrl.modules.latent_box.LatentBox`).
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        action_dim: int,
+        max_action: float | torch.Tensor,
+        hidden=(400, 300),
+        center: torch.Tensor | None = None,
+    ):
         super().__init__()
         self.net = _mlp(obs_dim, action_dim, tuple(hidden))
-        self.register_buffer("max_action", torch.as_tensor(float(max_action)))
+        self.register_buffer("max_action", _constant(max_action))
+        # None is no entry of the state dict: a box centred on 0 keeps the checkpoints' layout.
+        self.register_buffer("center", None if center is None else _constant(center))
 
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
         return self.functional(self.layers(), observation)
 
     def functional(self, layers: Layers, observation: torch.Tensor) -> torch.Tensor:
         """``mu(s)`` with the MLP's weights ``layers`` (:meth:`layers`)."""
-        return self.max_action * torch.tanh(mlp(observation, layers))
+        action = self.max_action * torch.tanh(mlp(observation, layers))
+        return action if self.center is None else action + self.center
+
+
+def _constant(value: float | torch.Tensor) -> torch.Tensor:
+    """A buffer's value, on the CPU like the layers it is built beside."""
+    if isinstance(value, torch.Tensor):
+        return value.detach().to("cpu", torch.get_default_dtype()).clone()
+    return torch.as_tensor(float(value))
 
 
 class Critic(_MLPNetwork):
@@ -254,18 +277,20 @@ def _encoded(network: nn.Module, encoder: nn.Module | None) -> nn.Module:
 def make_actor(
     obs_dim: int,
     action_dim: int,
-    max_action: float,
+    max_action: float | torch.Tensor,
     obs_key="observation",
     action_key="action",
     hidden=(400, 300),
     encoder: nn.Module | None = None,
+    center: torch.Tensor | None = None,
 ) -> TensorDictModule:
-    """The actor as a TensorDictModule ``obs_key -> action_key``.
+    """The actor as a TensorDictModule ``obs_key -> action_key``, in the box ``[center -
+    max_action, center + max_action]`` (:class:`Actor`; no ``center``: centred on 0).
 
     With ``encoder`` (e.g. a :class:`PixelEncoder`), the actor sees ``encoder(obs)``, whose size
     ``obs_dim`` is, and trains it with the actor loss.
     """
-    actor = _encoded(Actor(obs_dim, action_dim, max_action, hidden), encoder)
+    actor = _encoded(Actor(obs_dim, action_dim, max_action, hidden, center), encoder)
     return TensorDictModule(actor, in_keys=[obs_key], out_keys=[action_key])
 
 

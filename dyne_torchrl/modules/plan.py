@@ -1,11 +1,13 @@
 """Open-loop execution of decoded action plans (DynE-TD3 acting, SPEC §5).
 
-Every k raw steps (and at every episode start) the actor picks a whitened latent ``w`` in
-``[-max_e, max_e]^d``, exploration noise is added to it, and the frozen decoder turns it into k
-raw actions that are executed one per step without querying the actor again. The plan lives in
-the rollout tensordict as carried state (like a recurrent policy's hidden state), reset to "no
-plan" by a ``TensorDictPrimer`` when an episode starts, so collectors, batched envs and partial
-resets need nothing special. Each step records the plan's ``w`` and its plan step ``i``.
+Every k raw steps (and at every episode start) the actor picks a whitened latent ``w`` in the
+latent box (``[-max_e, max_e]^d``, or the data's per-dimension quantiles:
+:mod:`~dyne_torchrl.modules.latent_box`), exploration noise is added to it, and the frozen
+decoder turns it into k raw actions that are executed one per step without querying the actor
+again. The plan lives in the rollout tensordict as carried state (like a recurrent policy's
+hidden state), reset to "no plan" by a ``TensorDictPrimer`` when an episode starts, so
+collectors, batched envs and partial resets need nothing special. Each step records the plan's
+``w`` and its plan step ``i``.
 """
 
 from __future__ import annotations
@@ -16,6 +18,8 @@ from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from torchrl.data import Bounded, Unbounded
 from torchrl.envs import TensorDictPrimer
 from torchrl.envs.utils import ExplorationType, exploration_type
+
+from dyne_torchrl.modules.latent_box import LatentBox
 
 PLAN_CLOCK = "plan_clock"  # steps of the current plan already executed (0: start a new plan)
 PLAN_LATENT = "plan_latent"
@@ -41,17 +45,19 @@ class PlanExecutor(TensorDictModuleBase):
 
     Writes ``action`` (the raw action, clipped to ``[-action_bound, action_bound]``),
     ``latent_action`` (the plan's ``w``) and ``plan_step`` (``i`` of this action in its plan), and
-    advances the carried plan state. Gaussian noise of std ``noise_std`` is added to ``w`` (then
-    clamped to the latent box) only under ``ExplorationType.RANDOM`` (collectors' default); under
-    ``DETERMINISTIC`` the policy is the greedy one used for evaluation.
+    advances the carried plan state. Gaussian noise of std ``noise_std`` (a float, or one per
+    latent dimension) is added to ``w`` (then clamped to the latent box ``max_latent``: ``max_e``
+    for ``[-max_e, max_e]^d``, or a :class:`~dyne_torchrl.modules.latent_box.LatentBox`) only
+    under ``ExplorationType.RANDOM`` (collectors' default); under ``DETERMINISTIC`` the policy is
+    the greedy one used for evaluation.
     """
 
     def __init__(
         self,
         actor: TensorDictModule,
         decoder: TensorDictModule,
-        noise_std: float,
-        max_latent: float,
+        noise_std: float | torch.Tensor,
+        max_latent: float | LatentBox,
         action_bound: float = 1.0,
         observation_key="observation",
         latent_key="latent_action",
@@ -60,7 +66,8 @@ class PlanExecutor(TensorDictModuleBase):
     ):
         super().__init__()
         self.actor, self.decoder = actor, decoder
-        self.noise_std, self.max_latent, self.action_bound = noise_std, max_latent, action_bound
+        self.noise_std, self.action_bound = noise_std, action_bound
+        self.box = LatentBox.of(max_latent)
         self.latent_key, self.plan_step_key, self.action_key = latent_key, plan_step_key, action_key
         self.k = decoder.k
         self.in_keys = [observation_key, *CARRIED_KEYS]
@@ -80,7 +87,7 @@ class PlanExecutor(TensorDictModuleBase):
             new_latent = proposal.get(self.latent_key)
             if exploration_type() in (ExplorationType.RANDOM, None):
                 noise = torch.randn_like(new_latent) * self.noise_std
-                new_latent = (new_latent + noise).clamp(-self.max_latent, self.max_latent)
+                new_latent = self.box.clamp(new_latent + noise)
             decoded = self.decoder(proposal.set(self.decoder.in_keys[0], new_latent))
             new_actions = decoded.get(self.decoder.out_keys[0])
             latent = torch.where(replan, new_latent, latent)

@@ -9,25 +9,26 @@ their plan keys like every other step.
 
 from __future__ import annotations
 
-import torch
 from tensordict import NestedKey, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
+from dyne_torchrl.modules.latent_box import LatentBox
+
 
 class UniformActor(TensorDictModuleBase):
-    """Writes an action drawn uniformly from ``[-bound, bound]^dim``, one per batch row (the
-    tensordict's batch shape; ``in_key`` gives the device)."""
+    """Writes an action drawn uniformly from ``[-bound, bound]^dim`` (or from the box ``bound``,
+    a :class:`~dyne_torchrl.modules.latent_box.LatentBox`), one per batch row (the tensordict's
+    batch shape; ``in_key`` gives the device)."""
 
-    def __init__(self, dim: int, bound: float, in_key: NestedKey, out_key: NestedKey):
+    def __init__(self, dim: int, bound: float | LatentBox, in_key: NestedKey, out_key: NestedKey):
         super().__init__()
-        self.dim, self.bound = dim, bound
+        self.dim, self.box = dim, LatentBox.of(bound)
         self.in_keys, self.out_keys = [in_key], [out_key]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         device = tensordict.get(self.in_keys[0]).device
         shape = (*tensordict.batch_size, self.dim)
-        action = (torch.rand(shape, device=device) * 2 - 1) * self.bound
-        return tensordict.set(self.out_keys[0], action)
+        return tensordict.set(self.out_keys[0], self.box.uniform(shape, device))
 
 
 class Warmup(TensorDictModuleBase):

@@ -3,6 +3,7 @@
 from dyne_torchrl.objectives.decoder import DecoderLoss
 from dyne_torchrl.objectives.dyne import DynELoss
 from dyne_torchrl.objectives.dyne_td3 import DynETD3Loss
+from dyne_torchrl.objectives.iso_settings import IsoSettings
 from dyne_torchrl.objectives.isometric import IsometricLoss
 from dyne_torchrl.objectives.state_action import StateActionDynELoss
 
@@ -10,6 +11,7 @@ __all__ = [
     "DecoderLoss",
     "DynELoss",
     "DynETD3Loss",
+    "IsoSettings",
     "IsometricLoss",
     "StateActionDynELoss",
 ]

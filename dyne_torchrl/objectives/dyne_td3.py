@@ -6,6 +6,10 @@ stored raw step. Its target (eq. 4) for a raw step ``t`` taken at plan step ``i`
     y = sum_{j=0}^{k-i-1} gamma^j r_{t+j} + gamma^{k-i} (1 - d) min_{1,2} Q'(s_{t+k-i}, w', 0),
     w' = clamp(pi'(s_{t+k-i}) + clip(N(0, sigma_p), -c, c), -max_e, max_e).
 
+(With ``agent.latent_box=quantile`` the clamp is to the per-dimension box ``[lo_j, hi_j]`` and
+``sigma_p`` scales with its half-width ``h_j`` instead of ``max_e``:
+:mod:`dyne_torchrl.modules.latent_box`.)
+
 The update the scripts run by default (``dyne_torchrl.lean_update.LeanTD3Update``) computes it
 with the functions of this module, on plain tensors:
 
@@ -37,18 +41,22 @@ from torchrl.objectives.utils import distance_loss
 
 from dyne_torchrl.data.plan_returns import STEPS_TO_NEXT_OBS
 from dyne_torchrl.modules.agents import PlanStart
+from dyne_torchrl.modules.latent_box import LatentBox
 
 
-def target_noise(action: torch.Tensor, std: float, clip: float) -> torch.Tensor:
-    """``clip(N(0, std), -clip, clip)`` of ``action``'s shape (a latent ``w`` for DynE-TD3):
-    eq. 4's target smoothing noise."""
+def target_noise(action: torch.Tensor, std: float | torch.Tensor, clip: float) -> torch.Tensor:
+    """``clip(N(0, std), -clip, clip)`` of ``action``'s shape (a latent ``w`` for DynE-TD3; ``std``
+    a float or one per dimension): eq. 4's target smoothing noise."""
     return (torch.randn_like(action) * std).clamp(-clip, clip)
 
 
 def smoothed_target_action(
-    target_action: torch.Tensor, noise: torch.Tensor, low: float, high: float
+    target_action: torch.Tensor,
+    noise: torch.Tensor,
+    low: float | torch.Tensor,
+    high: float | torch.Tensor,
 ) -> torch.Tensor:
-    """``w' = clamp(pi'(s') + noise, low, high)`` (eq. 4; ``[-max_e, max_e]`` for DynE-TD3)."""
+    """``w' = clamp(pi'(s') + noise, low, high)`` (eq. 4; the latent box for DynE-TD3)."""
     return (target_action + noise).clamp(low, high)
 
 
@@ -85,8 +93,11 @@ class DynETD3Loss(TD3Loss):
     Args:
         actor_network: ``observation -> latent_key``, bounded by ``max_latent``.
         qvalue_network: ``(observation, latent_key, plan_step_key) -> state_action_value``.
-        max_latent: ``max_e``, the bound of the whitened latent box.
-        k: plan length; the target policy noise is ``policy_noise * max_e / k`` (SPEC §5).
+        max_latent: ``max_e``, the bound of the whitened latent box ``[-max_e, max_e]^d``, or a
+            :class:`~dyne_torchrl.modules.latent_box.LatentBox` (per dimension, half-width
+            ``h_j``).
+        k: plan length; the target policy noise is ``policy_noise * max_e / k`` (SPEC §5), or
+            ``policy_noise * h_j / k`` per dimension.
         gamma: discount; ``steps_to_next_obs`` powers it per sample.
         noise_clip: ``c``, in latent units (the reference keeps TD3's 0.5).
         loss_function: ``"l2"`` (the reference's MSE) by default.
@@ -97,7 +108,7 @@ class DynETD3Loss(TD3Loss):
         actor_network: TensorDictModule,
         qvalue_network: TensorDictModule,
         *,
-        max_latent: float,
+        max_latent: float | LatentBox,
         k: int,
         gamma: float = 0.99,
         policy_noise: float = 0.2,
@@ -110,15 +121,21 @@ class DynETD3Loss(TD3Loss):
         plan_start = TensorDictModule(
             PlanStart(), in_keys=actor_network.in_keys[:1], out_keys=[plan_step_key]
         )
+        box = LatentBox.of(max_latent)
         super().__init__(
             TensorDictSequential(actor_network, plan_start),
             qvalue_network,
-            bounds=(-float(max_latent), float(max_latent)),
-            policy_noise=policy_noise * float(max_latent) / k,
+            bounds=(box.low, box.high),
+            policy_noise=policy_noise * box.half_width / k,
             noise_clip=noise_clip,
             loss_function=loss_function,
             **kwargs,
         )
+        if isinstance(self.policy_noise, torch.Tensor):
+            # One std per dimension: a buffer, so that it follows the loss to its device.
+            noise = self.policy_noise
+            del self.policy_noise
+            self.register_buffer("policy_noise", noise.detach().clone())
         self.set_keys(action=latent_key)
         self.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
         self.k = k

@@ -24,13 +24,11 @@ from dyne_torchrl.objectives.distortion import (
     pullback_matrix,
     relaxed_distortion,
 )
+from dyne_torchrl.objectives.iso_settings import KINDS, REDUCTIONS, SAMPLINGS, IsoSettings
 from dyne_torchrl.objectives.jacobian import jacobian, linear_stack, linear_stack_jacobian
 
 Metric = Tensor | Callable[[Tensor], Tensor] | None
 
-KINDS = ("iso", "log", "harmonic", "relaxed")
-SAMPLINGS = ("data", "mixup", "box")
-REDUCTIONS = ("mean", "sum")
 
 # Batch values of the kinds computed from M; "log" goes through the eigenvalues.
 _BATCH_DISTORTIONS: dict[str, Callable[[Tensor], Tensor]] = {
@@ -155,6 +153,28 @@ class IsometricLoss(LossModule):
     map_module: TensorDictModule
     map_module_params: TensorDictParams
     target_map_module_params: TensorDictParams
+
+    @classmethod
+    def from_settings(
+        cls, map_module: TensorDictModuleBase, settings: IsoSettings, map_name: str, **kwargs
+    ) -> IsometricLoss:
+        """The loss that ``settings`` (the ``iso`` group) put on the map ``map_name``:
+        ``"encoder"`` (eq. 8, weight ν_e) or ``"decoder"`` (eq. 10, ν_d), with its kind,
+        sampling and reduction; ``kwargs`` are the other arguments (``metric_in``, ``bound``,
+        ``write_output``, ...)."""
+        if not settings.regularizes(map_name):
+            raise ValueError(
+                f"iso.target={settings.target} does not regularize the {map_name}: its loss "
+                "has no weight. Check settings.regularizes(map_name) first."
+            )
+        return cls(
+            map_module,
+            kind=settings.kind,
+            coeff=settings.coeff(map_name),
+            sampling=settings.sampling,
+            reduction=settings.reduction,
+            **kwargs,
+        )
 
     def __init__(
         self,

@@ -7,12 +7,16 @@ from tensordict import TensorDict
 from dyne_torchrl.cache import ArtifactError
 from dyne_torchrl.data import windows as windows_module
 from dyne_torchrl.data.windows import (
+    OrnsteinUhlenbeckBehaviour,
     cut_windows,
     delta_code,
+    generate_windows,
     make_window_dataset,
+    ou_stationary_std,
     training_view,
     whiten_windows,
     whitening_stats,
+    window_dataset_key,
 )
 
 
@@ -132,3 +136,88 @@ def test_corrupt_or_mismatched_cache_is_reported(tmp_path):
     with pytest.raises(ArtifactError, match="corrupt") as error:
         make_window_dataset("reacher_vertical", seed=0, cache_dir=tmp_path, **SMALL)
     assert str(data.path) in str(error.value)
+
+
+def _lag1(x: torch.Tensor, dim: int) -> float:
+    """The lag-1 autocorrelation of ``x`` along ``dim`` (zero mean assumed)."""
+    head, tail = x.narrow(dim, 0, x.shape[dim] - 1), x.narrow(dim, 1, x.shape[dim] - 1)
+    return ((head * tail).mean() / x.square().mean()).item()
+
+
+@pytest.mark.parametrize(("theta", "sigma"), [(0.25, 1.0), (0.6, 0.3)])
+def test_the_ou_process_has_its_closed_form_statistics(theta, sigma):
+    envs, dims, steps = 2000, 2, 200
+    unclipped = torch.full((envs, dims), float("inf"))
+    behaviour = OrnsteinUhlenbeckBehaviour(-unclipped, unclipped, theta, sigma, seed=0)
+    xs = []
+    for step in range(steps):
+        td = TensorDict({"step_count": torch.full((envs, 1), step)}, [envs])
+        xs.append(behaviour(td)["action"])
+    x = torch.stack(xs, 1)  # (envs, steps, dims), stationary from the first step
+    # x_{t+1} = x_t - theta x_t + sigma N(0, 1): lag-1 autocorrelation 1 - theta, and
+    # Var = (1 - theta)^2 Var + sigma^2, the std sigma / sqrt(2 theta - theta^2).
+    assert _lag1(x, 1) == pytest.approx(1 - theta, abs=0.01)
+    expected = sigma / (2 * theta - theta**2) ** 0.5
+    assert ou_stationary_std(theta, sigma) == pytest.approx(expected)
+    assert x.std().item() == pytest.approx(expected, rel=0.02)
+    assert x[:, 0].std().item() == pytest.approx(expected, rel=0.05)  # no warm-up from 0
+    # An episode start draws x afresh: nothing of the previous episode carries over.
+    restart = TensorDict({"step_count": torch.zeros(envs, 1, dtype=torch.long)}, [envs])
+    fresh = behaviour(restart)["action"]
+    assert (fresh * x[:, -1]).mean().item() == pytest.approx(0, abs=0.05 * expected**2)
+
+
+def test_ou_actions_are_clipped_to_the_box_and_bad_parameters_refused():
+    low, high = -torch.ones(50, 3), torch.ones(50, 3)
+    behaviour = OrnsteinUhlenbeckBehaviour(low, high, 0.25, 1.0, seed=0)
+    td = TensorDict({"step_count": torch.zeros(50, 1, dtype=torch.long)}, [50])
+    actions = torch.stack([behaviour(td.clone())["action"] for _ in range(20)])
+    assert actions.abs().max() == 1.0 and (actions.abs() == 1).any()  # clipped, often
+    assert behaviour.x.abs().max() > 1  # the process itself is not
+    for theta, sigma in ((0.0, 1.0), (1.5, 1.0), (0.2, 0.0)):
+        with pytest.raises(ValueError, match="ou_theta" if sigma else "ou_sigma"):
+            OrnsteinUhlenbeckBehaviour(low, high, theta, sigma, seed=0)
+
+
+def test_ou_windows_are_seeded_and_more_autocorrelated_than_uniform_ones():
+    ou = {"behaviour": "ou", "ou_theta": 0.25, "ou_sigma": 1.0, **SMALL}
+    first = make_window_dataset("reacher_vertical", seed=3, **ou).windows
+    again = make_window_dataset("reacher_vertical", seed=3, **ou).windows
+    other = make_window_dataset("reacher_vertical", seed=4, **ou).windows
+    uniform = make_window_dataset("reacher_vertical", seed=3, **SMALL).windows
+    assert (first == again).all()
+    assert not torch.allclose(first["action_sequence"], other["action_sequence"])
+    assert first["action_sequence"].abs().max() <= 1.0
+    # Within a window: the clipped OU process stays close to 1 - theta, uniform draws near 0.
+    assert _lag1(first["action_sequence"], 1) > 0.6
+    assert abs(_lag1(uniform["action_sequence"], 1)) < 0.1
+    with pytest.raises(ValueError, match="behaviour must be one of uniform, ou"):
+        make_window_dataset("reacher_vertical", seed=3, **{**ou, "behaviour": "brownian"})
+
+
+def test_the_behaviour_enters_the_dataset_key_only_away_from_uniform(tmp_path):
+    settings = {"k": 4, "size": 100_000, "seed": 0, "num_envs": 100, "episode_steps": 100}
+    default = window_dataset_key("reacher_vertical", **settings)
+    # The key of the datasets made before the behaviour was a setting, field for field.
+    assert json.dumps(default) == (
+        '{"format": 1, "task": "reacher_vertical", "k": 4, "size": 100000, "seed": 0, '
+        '"num_envs": 100, "episode_steps": 100, "obs": "physics_state", "policy": "uniform"}'
+    )
+    unused = {"ou_theta": 0.5, "ou_sigma": 0.1}  # OU parameters of a uniform dataset
+    assert window_dataset_key("reacher_vertical", **settings, **unused) == default
+    ou = window_dataset_key("reacher_vertical", **settings, behaviour="ou", **unused)
+    assert ou == {**default, "policy": "ou", **unused}
+    paths = [
+        make_window_dataset("reacher_vertical", cache_dir=tmp_path, **SMALL, **extra).path
+        for extra in ({}, {"behaviour": "ou"}, {"behaviour": "ou", "ou_sigma": 0.5})
+    ]
+    assert len(set(paths)) == 3
+
+
+def test_ou_windows_of_halfcheetah():
+    """The gymnasium tasks take the same behaviour (their action spec, their step_count)."""
+    ou = {"k": 4, "size": 20, "num_envs": 2, "episode_steps": 40, "behaviour": "ou"}
+    first = generate_windows("halfcheetah", seed=0, **ou)
+    assert first["action_sequence"].shape == (20, 4, 6) and first["state"].shape == (20, 5, 17)
+    assert (first == generate_windows("halfcheetah", seed=0, **ou)).all()
+    assert _lag1(first["action_sequence"], 1) > 0.5

@@ -55,11 +55,11 @@ def test_sweep_configs_vary_the_swept_map_and_start_at_zero():
         ("log", 1e-2),
         ("log", 1.0),
     ]
-    assert configs[0][2].iso is None and configs[-1][2].iso["decoder_coeff"] == 1.0
+    assert configs[0][2].iso is None and configs[-1][2].iso.decoder_coeff == 1.0
     both = list(sweep_configs(base, ["iso"], [0.5], "both"))
     # iso-enc sweeps nu_e; its nu_e = 0 row keeps the decoder's term.
-    assert both[0][2].iso["target"] == "decoder" and both[1][2].iso["encoder_coeff"] == 0.5
-    assert both[1][2].iso["decoder_coeff"] == 1e-4
+    assert both[0][2].iso.target == "decoder" and both[1][2].iso.encoder_coeff == 0.5
+    assert both[1][2].iso.decoder_coeff == 1e-4
     with pytest.raises(ValueError, match="nu must be finite"):
         list(sweep_configs(base, ["iso"], [-1.0], "decoder"))
     with pytest.raises(ValueError, match="needs an iso group"):

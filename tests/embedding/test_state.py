@@ -1,4 +1,5 @@
 import json
+import shutil
 import subprocess
 import sys
 from dataclasses import replace
@@ -13,6 +14,7 @@ from tiny_settings import TINY_EMBEDDING
 from dyne_torchrl.cache import ArtifactError, config_hash
 from dyne_torchrl.data.windows import delta_code, generate_windows, make_window_dataset
 from dyne_torchrl.embedding import StateEmbeddingSettings, stages, train_or_load_embedding
+from dyne_torchrl.objectives.iso_settings import IsoSettings
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -193,7 +195,8 @@ def test_config_from_hydra():
         _compose("env=reacher_turn", "iso=log", "iso.target=both", "seed=3", "embedding.k=2")
     )
     assert (config.task, config.seed, config.k) == ("reacher_turn", 3, 2)
-    assert config.iso["kind"] == "log" and config.iso_for("encoder") == config.iso_for("decoder")
+    assert config.iso == IsoSettings(kind="log", target="both")  # typed, from the iso group
+    assert config.iso_for("encoder") is config.iso_for("decoder") is config.iso
     with pytest.raises(TypeError):
         StateEmbeddingSettings.from_hydra(_compose("+embedding.typo=1"))
 
@@ -310,7 +313,7 @@ def test_latent_metric_is_one_for_both_maps_of_iso_enc():
     assert both.without_decoder_iso().encoder_key() == both.encoder_key()
     with pytest.raises(ValueError, match="latent_metric=whitened cannot apply to the encoder"):
         replace(TINY, iso={**ISO, "target": "both", "latent_metric": "whitened"})
-    with pytest.raises(ValueError, match="latent_metric must be one of"):
+    with pytest.raises(ValueError, match=r"iso\.latent_metric='cosine' is not one of"):
         replace(TINY, iso={**ISO, "target": "decoder", "latent_metric": "cosine"})
 
 
@@ -348,6 +351,7 @@ def test_the_latent_size_is_a_setting_that_keeps_the_default_keys(cache):
     assert default.embed_dim is None and wide.embed_dim == 8
     assert config_hash(default.encoder_key()) == "bd367ff5a9cda711"  # as at 91e22b9
     assert wide.encoder_key()["encoder"]["embed_dim"] == 8
+
     assert wide.data_key() == default.data_key()
     # k x A = 4 x 2 on ReacherVertical: a latent of 8 compresses nothing.
     embedding = train_or_load_embedding(replace(TINY, **BRIEF, embed_dim=8), cache)
@@ -355,3 +359,89 @@ def test_the_latent_size_is_a_setting_that_keeps_the_default_keys(cache):
     latent = torch.zeros(3, 8)
     decoded = embedding.decoder(TensorDict({"latent_action": latent}, [3]))
     assert decoded["action_sequence"].shape == (3, 4, 2)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "encoder", "decoder"),
+    [
+        # The digests of the regularized variants' artifacts when the iso settings were a dict
+        # (computed at cfce0a2): typed settings must find the same artifacts.
+        (["iso=iso"], "bd367ff5a9cda711", "3cb106456b89b7ef"),
+        (["iso=log", "iso.decoder_coeff=0.01"], "bd367ff5a9cda711", "cefd0a2e5732c0fc"),
+        (
+            ["iso=harmonic", "iso.target=both", "iso.encoder_coeff=0.01", "iso.reduction=sum"],
+            "326b93d3d592adb2",
+            "c005f2bb0268952a",
+        ),
+        (
+            ["iso=iso", "iso.target=encoder", "iso.sampling=box"],
+            "cdf202fbc8eeb94d",
+            "4e7f78fd641836ad",
+        ),
+        (
+            ["iso=relaxed", "iso.latent_metric=raw", "iso.sampling=mixup"],
+            "bd367ff5a9cda711",
+            "dcbfe12eeb8c2f2c",
+        ),
+    ],
+)
+def test_typed_iso_settings_keep_the_cache_keys(overrides, encoder, decoder):
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
+        config = StateEmbeddingSettings.from_hydra(
+            compose(config_name="config", overrides=overrides)
+        )
+    assert isinstance(config.iso, IsoSettings)
+    assert (config_hash(config.encoder_key()), config_hash(config.decoder_key())) == (
+        encoder,
+        decoder,
+    )
+
+
+def test_the_windows_behaviour_changes_the_keys_only_away_from_uniform():
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
+        default, unused, ou = (
+            StateEmbeddingSettings.from_hydra(compose(config_name="config", overrides=extra))
+            for extra in ([], ["embedding.ou_sigma=0.5"], ["embedding.behaviour=ou"])
+        )
+    assert default.behaviour == "uniform" and ou.behaviour == "ou"
+    # Uniform windows: the keys of the artifacts made before the behaviour was a setting.
+    assert config_hash(default.encoder_key()) == "bd367ff5a9cda711"
+    assert config_hash(default.decoder_key()) == "3b969a4865ae5a99"
+    assert unused.decoder_key() == default.decoder_key()  # OU parameters, uniform windows
+    data = ou.data_key()
+    assert (data["policy"], data["ou_theta"], data["ou_sigma"]) == ("ou", 0.25, 1.0)
+    assert ou.encoder_key() == {**default.encoder_key(), "data": data}  # the data alone differs
+    assert ou.decoder_key() != default.decoder_key()
+    windows = replace(TINY, behaviour="ou").dataset(None).windows["action_sequence"]
+    lag1 = (windows[:, 1:] * windows[:, :-1]).mean() / windows.square().mean()
+    assert lag1 > 0.6  # the settings reach the generated windows
+
+
+def test_the_decoder_records_its_latents_quantiles_and_older_artifacts_still_load(
+    trained, cache, tmp_path, monkeypatch
+):
+    decoder = trained.decoder
+    table = decoder.latent_quantiles
+    assert decoder.has_latent_quantiles and table.shape == (2001, 2)
+    assert (table[1:] >= table[:-1]).all()
+    # max_e's own sample: its minimum and maximum rows reach max |w|.
+    assert torch.maximum(-table[0], table[-1]).max() == decoder.max_embedding
+    assert (trained.decoder_dir / "latent_quantiles.pt").is_file()
+    assert "latent_quantiles" not in torch.load(trained.decoder_dir / "decoder.pt")
+    # An artifact made before the table was stored (no file, none in its manifest) loads, and
+    # the table is computed again from its encoder and the cached windows: the same one.
+    old = tmp_path / "cache"
+    shutil.copytree(cache, old)
+    old_dir = old / trained.decoder_dir.name
+    (old_dir / "latent_quantiles.pt").unlink()
+    manifest = json.loads((old_dir / "manifest.json").read_text())
+    del manifest["files"]["latent_quantiles.pt"]
+    (old_dir / "manifest.json").write_text(json.dumps(manifest))
+
+    def no_training(*args, **kwargs):
+        raise AssertionError("a cached stage was retrained")
+
+    monkeypatch.setattr(stages, "train_encoder", no_training)
+    monkeypatch.setattr(stages, "train_decoder", no_training)
+    again = train_or_load_embedding(TINY, old)
+    assert again.decoder_dir == old_dir and torch.equal(again.decoder.latent_quantiles, table)

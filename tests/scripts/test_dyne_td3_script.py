@@ -56,6 +56,8 @@ def cache_dir(tmp_path_factory):
         ["agent=dyne_td3", "iso=harmonic"],
         ["agent=dyne_td3", "iso=relaxed"],
         ["agent=dyne_td3", "iso=iso", "iso.target=both"],
+        ["agent=dyne_td3", "iso=none", "agent.latent_box=quantile"],  # issue 28
+        ["agent=dyne_td3", "iso=none", "embedding.behaviour=ou"],
     ],
     ids=lambda o: "-".join(v.split("=")[1] for v in o),
 )

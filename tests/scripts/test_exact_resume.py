@@ -175,3 +175,12 @@ def test_only_the_listed_settings_may_change_on_a_resume():
         "agent.tau: checkpoint 0.1, now (not set)",
         "seed: checkpoint 0, now 1",
     ]
+    # A setting added since the checkpoint was made, at the value that runs the old code, is
+    # no change; at another value it is.
+    older = {"agent": {"tau": 0.1}, "embedding": {"k": 4}}
+    newer = {"agent": {"tau": 0.1, "latent_box": "max"}, "embedding": {"k": 4, "embed_dim": None}}
+    assert config_differences(older, OmegaConf.create(newer)) == []
+    newer["agent"]["latent_box"] = "quantile"
+    assert config_differences(older, OmegaConf.create(newer)) == [
+        "agent.latent_box: checkpoint (not set), now 'quantile'"
+    ]

@@ -1,0 +1,368 @@
+"""An Optuna study of ν read back from its sweep directory: one row per trial, a CSV and a plot.
+
+A study is a multirun of ``dyne_td3.py`` with ``hydra/sweeper=optuna_nu``
+(``conf/hydra/sweeper/optuna_nu.yaml``): each trial is a run directory (``trial<n>`` with
+``hydra.sweep.subdir=trial${hydra.job.num}``) holding Hydra's ``.hydra/`` files and ``eval.csv``,
+and the sweep directory gets Optuna's ``optimization_results.yaml`` when the study ends.
+:func:`read_study` lists every trial, finished or not, with the settings it ran and its score
+computed as the objective computed it (:func:`dyne_torchrl.scores.learning_score` after the run's
+``agent.init_random_steps``), and checks the best of them against Optuna's own record.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+from omegaconf import OmegaConf
+
+from dyne_torchrl.checkpoint import EVAL_LOG, atomic_file
+from dyne_torchrl.runs import read_run
+from dyne_torchrl.scores import learning_score
+from dyne_torchrl.variants import ResultsError
+
+#: Optuna's record of the study's best trial, in the sweep directory (the Hydra sweeper's file).
+OPTUNA_RESULTS = "optimization_results.yaml"
+
+#: The columns of a study's CSV (:func:`write_study_csv`), in order.
+STUDY_COLUMNS = (
+    "trial",
+    "status",
+    "kind",
+    "target",
+    "nu_d",
+    "nu_e",
+    "seed",
+    "total_steps",
+    "evaluations",
+    "score",
+    "final_return",
+    "revision",
+    "run_dir",
+)
+
+#: What to point the reader at instead of a directory that is not a study.
+SWEEP_FIX = "Give the hydra.sweep.dir of a `dyne_td3.py -m hydra/sweeper=optuna_nu` study."
+
+#: The status of a trial that ran its whole budget and has a score.
+COMPLETE = "complete"
+
+#: The interval ν_d and ν_e are drawn from (conf/hydra/sweeper/optuna_nu.yaml), drawn whole.
+NU_INTERVAL = (1e-5, 1.0)
+
+#: Which coefficients a target's regularizer uses: ν_e means nothing to a decoder-only trial.
+TARGET_COEFFS = {"decoder": ("decoder",), "encoder": ("encoder",), "both": ("decoder", "encoder")}
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One trial of a study: the settings it ran, how far it got and its score.
+
+    ``number``: Hydra's job number, the sweeper's trial index. ``kind``: ``iso.kind`` (``none``
+    for no regularizer). ``evaluations``: the rows of its ``eval.csv`` (0 if it has none).
+    ``score`` and ``final_return``: NaN unless ``status`` is :data:`COMPLETE`. ``run_dir``: its
+    directory, relative to the sweep directory. ``revision``: the code revision it ran from,
+    where it is known ("" otherwise: a run directory does not record it).
+    """
+
+    number: int
+    status: str
+    kind: str
+    target: str
+    nu_d: float
+    nu_e: float
+    seed: int
+    total_steps: int
+    evaluations: int
+    score: float
+    final_return: float
+    run_dir: str
+    revision: str = ""
+
+    @property
+    def complete(self) -> bool:
+        return self.status == COMPLETE
+
+    def overrides(self) -> str:
+        """The trial's settings as command-line overrides (``iso=log iso.target=both
+        iso.decoder_coeff=0.0123 iso.encoder_coeff=0.0004``), the coefficients its target uses
+        only, to 6 significant digits as in its variant name."""
+        if self.kind == "none":
+            return "iso=none"
+        coeffs = {"decoder": self.nu_d, "encoder": self.nu_e}
+        used = [f"iso.{map_}_coeff={coeffs[map_]:g}" for map_ in TARGET_COEFFS[self.target]]
+        return " ".join([f"iso={self.kind}", f"iso.target={self.target}", *used])
+
+
+def read_study(sweep_dir: str | os.PathLike, revision: str = "") -> list[Trial]:
+    """Every trial under ``sweep_dir`` (each directory with a ``.hydra/config.yaml``), in trial
+    order; ``revision`` names the code they ran from. A trial that did not finish is listed
+    with a NaN score and a status saying how far it got. Raises :class:`ResultsError` if there
+    is no trial, a file cannot be read, or the best score disagrees with ``sweep_dir``'s
+    ``optimization_results.yaml``."""
+    sweep_dir = Path(sweep_dir)
+    if not sweep_dir.is_dir():
+        raise ResultsError(f"{sweep_dir} is not a directory: give the study's hydra.sweep.dir.")
+    configs = sweep_dir.rglob("config.yaml")
+    run_dirs = sorted(config.parent.parent for config in configs if config.parent.name == ".hydra")
+    if not run_dirs:
+        raise ResultsError(
+            f"{sweep_dir} holds no trial: no run directory with a .hydra/config.yaml under it. "
+            + SWEEP_FIX
+        )
+    trials = sorted((read_trial(d, sweep_dir, revision) for d in run_dirs), key=_trial_order)
+    numbers = [trial.number for trial in trials]
+    if len(set(numbers)) < len(numbers):
+        twice = sorted({n for n in numbers if numbers.count(n) > 1})
+        raise ResultsError(
+            f"{sweep_dir} holds several trials numbered {twice}: it holds more than one study. "
+            "Give each study's own hydra.sweep.dir."
+        )
+    check_optuna_best(trials, sweep_dir)
+    return trials
+
+
+def _trial_order(trial: Trial) -> tuple[int, str]:
+    return (trial.number, trial.run_dir)
+
+
+def read_trial(run_dir: Path, sweep_dir: Path, revision: str = "") -> Trial:
+    """The trial whose run directory is ``run_dir`` (see :func:`read_study`)."""
+    config_file = run_dir / ".hydra" / "config.yaml"
+    config, hydra = _load_yaml(config_file), _load_yaml(run_dir / ".hydra" / "hydra.yaml")
+
+    def get(key: str, default=None):
+        # Only the keys needed: others (cache_dir) interpolate Hydra's runtime, absent here.
+        return OmegaConf.select(config, key, default=default)
+
+    number = OmegaConf.select(hydra, "hydra.job.num")
+    if number is None:
+        raise ResultsError(
+            f"{run_dir / '.hydra' / 'hydra.yaml'} has no hydra.job.num: {run_dir} is not a job "
+            f"of a multirun. {SWEEP_FIX}"
+        )
+    keys = ("agent.name", "seed", "total_steps", "eval_every")
+    missing = [key for key in keys if get(key) is None]
+    if missing:
+        raise ResultsError(
+            f"{config_file} has no {', '.join(missing)}: {run_dir} is not a dyne_td3.py run. "
+            + SWEEP_FIX
+        )
+    total_steps, every = int(get("total_steps")), int(get("eval_every"))
+    expected = math.ceil(total_steps / every) + 1  # step 0, then one per segment
+    evaluations, score, final = 0, math.nan, math.nan
+    if not (run_dir / EVAL_LOG).is_file():
+        status = f"not started: no {EVAL_LOG}"
+    else:
+        run = read_run(run_dir / EVAL_LOG)  # refuses a corrupt eval.csv, naming it
+        evaluations = len(run.steps)
+        if evaluations < expected or run.steps[-1] < total_steps:
+            status = f"incomplete: {evaluations} of {expected} evaluations"
+        else:
+            score = learning_score(run.steps, run.returns, run.learning_starts)
+            if math.isnan(score):
+                status = f"unscored: no evaluation after step {run.learning_starts}"
+            else:
+                status, final = COMPLETE, float(run.returns[-1])
+    return Trial(
+        number=int(number),
+        status=status,
+        kind=get("iso.kind") or "none",
+        target=str(get("iso.target", "decoder")),
+        nu_d=float(get("iso.decoder_coeff", math.nan)),
+        nu_e=float(get("iso.encoder_coeff", math.nan)),
+        seed=int(get("seed")),
+        total_steps=total_steps,
+        evaluations=evaluations,
+        score=score,
+        final_return=final,
+        run_dir=run_dir.relative_to(sweep_dir).as_posix(),
+        revision=revision,
+    )
+
+
+def _load_yaml(file: Path):
+    if not file.is_file():
+        raise ResultsError(
+            f"{file} is missing: {file.parent.parent} is not a Hydra run directory. {SWEEP_FIX}"
+        )
+    try:
+        return OmegaConf.load(file)
+    except (OSError, yaml.YAMLError) as err:
+        raise ResultsError(f"{file} cannot be read ({err}).") from err
+
+
+def best_trial(trials: Sequence[Trial]) -> Trial | None:
+    """The complete trial of the highest score (the first of equals, as Optuna's
+    ``best_trial``), or None if none is complete."""
+    complete = [trial for trial in trials if trial.complete]
+    return max(complete, key=lambda trial: trial.score, default=None)
+
+
+def check_optuna_best(trials: Sequence[Trial], sweep_dir: Path) -> None:
+    """Raise :class:`ResultsError` unless the best score of ``trials`` is the ``best_value`` of
+    ``sweep_dir``'s ``optimization_results.yaml`` (nothing to check if it has none yet)."""
+    file = sweep_dir / OPTUNA_RESULTS
+    if not file.is_file():
+        return
+    try:
+        recorded = float(yaml.safe_load(file.read_text())["best_value"])
+    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError) as err:
+        raise ResultsError(
+            f"{file} has no best_value that can be read ({type(err).__name__}: {err}); a "
+            "single-objective Optuna sweeper writes one. Delete that file to list the trials."
+        ) from err
+    best = best_trial(trials)
+    if best is None or not math.isclose(best.score, recorded, rel_tol=1e-9, abs_tol=1e-9):
+        found = (
+            "no trial is complete"
+            if best is None
+            else f"the best trial's eval.csv scores {best.score!r} (trial {best.number}, "
+            f"{sweep_dir / best.run_dir})"
+        )
+        raise ResultsError(
+            f"{file} records a best_value of {recorded!r}, but {found}: the trials under "
+            f"{sweep_dir} are not the ones Optuna scored (a trial rerun or removed since, or "
+            "trials of another study in the same directory). Give the study's own sweep "
+            "directory, or run the study again."
+        )
+
+
+def write_study_csv(trials: Sequence[Trial], path: str | os.PathLike) -> Path:
+    """Write ``trials`` to ``path`` (:data:`STUDY_COLUMNS`, one row per trial), atomically;
+    a NaN (no score yet, or a coefficient the config lacks) is an empty cell."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+
+    def cell(value):
+        # repr of a float (csv writes it) reads back to the same float.
+        return "" if isinstance(value, float) and math.isnan(value) else value
+
+    with atomic_file(path) as tmp, open(tmp, "w", newline="") as handle:
+        writer = csv.writer(handle, lineterminator="\n")
+        writer.writerow(STUDY_COLUMNS)
+        for trial in trials:
+            row = {**vars(trial), "trial": trial.number}
+            writer.writerow(cell(row[column]) for column in STUDY_COLUMNS)
+    return path
+
+
+def plot_study(trials: Sequence[Trial], path: str | os.PathLike) -> Path:
+    """Draw the study to a PNG: the score of each complete trial in trial order with the running
+    best, and the scores against ν_d and against ν_e (target=both trials: the others ignore it)
+    on log axes; color by kind, marker by target."""
+    # matplotlib is an optional dependency (the "plot" extra); its object API needs no backend.
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+    from matplotlib.ticker import MaxNLocator
+
+    done = [trial for trial in trials if trial.complete]
+    if not done:
+        raise ResultsError("No complete trial to plot: every trial is still running or failed.")
+    kinds = list(dict.fromkeys(sorted((t.kind for t in trials), key=_kind_order)))
+    colors = {kind: f"C{index}" for index, kind in enumerate(kinds)}
+    markers = {"decoder": "o", "both": "^", "encoder": "s"}
+    figure = Figure(figsize=(15.0, 4.2), layout="constrained")
+    by_trial, by_nu_d, by_nu_e = figure.subplots(1, 3, sharey=True)
+
+    def scatter(ax, x, shown):
+        for trial in shown:
+            ax.scatter(
+                x(trial),
+                trial.score,
+                color=colors[trial.kind],
+                marker=markers.get(trial.target, "x"),
+                edgecolors="black",
+                linewidths=0.4,
+                zorder=3,
+            )
+
+    scatter(by_trial, lambda trial: trial.number, done)
+    numbers = [trial.number for trial in done]
+    running = np.maximum.accumulate([trial.score for trial in done])
+    by_trial.step(numbers, running, where="post", color="black", lw=1, label="best so far")
+    left_out = len(trials) - len(done)
+    note = f" ({left_out} unfinished not shown)" if left_out else ""
+    by_trial.set(title=f"score by trial{note}", xlabel="trial", ylabel="score")
+    scatter(by_nu_d, lambda trial: trial.nu_d, done)
+    by_nu_d.set(title="score against ν_d", xlabel="ν_d (iso.decoder_coeff)", xscale="log")
+    with_nu_e = [trial for trial in done if "encoder" in TARGET_COEFFS.get(trial.target, ())]
+    scatter(by_nu_e, lambda trial: trial.nu_e, with_nu_e)
+    title = "score against ν_e, " + ("encoder regularized" if with_nu_e else "no trial uses it")
+    by_nu_e.set(title=title, xlabel="ν_e (iso.encoder_coeff)", xscale="log")
+    handles = [
+        Line2D([], [], ls="", marker="o", color=colors[kind], label=f"iso={kind}") for kind in kinds
+    ]
+    handles += [
+        Line2D(
+            [], [], ls="", marker=markers.get(target, "x"), color="gray", label=f"target={target}"
+        )
+        for target in dict.fromkeys(trial.target for trial in trials)
+    ]
+    handles.append(Line2D([], [], color="black", lw=1, label="best so far"))
+    figure.legend(handles=handles, loc="outside right upper", fontsize="small")
+    by_trial.xaxis.set_major_locator(MaxNLocator(integer=True))
+    for ax, values in ((by_nu_d, [t.nu_d for t in done]), (by_nu_e, [t.nu_e for t in with_nu_e])):
+        low, high = min([*values, NU_INTERVAL[0]]), max([*values, NU_INTERVAL[1]])
+        ax.set_xlim(low / 2, high * 2)  # the whole interval: where the sampler did not look too
+    for ax in (by_trial, by_nu_d, by_nu_e):
+        ax.grid(alpha=0.3)
+    seeds = sorted({trial.seed for trial in trials})
+    steps = sorted({trial.total_steps for trial in trials})
+    figure.suptitle(
+        f"ν study: {len(done)} of {len(trials)} trials complete, seed "
+        f"{', '.join(map(str, seeds))}, {', '.join(map(str, steps))} steps; score = mean "
+        "evaluation return after learning begins"
+    )
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_file(path, ".tmp.png") as tmp:
+        figure.savefig(tmp, dpi=110)
+    return path
+
+
+def _kind_order(kind: str) -> tuple[int, str]:
+    order = ("none", "iso", "log", "harmonic", "relaxed")
+    return (order.index(kind) if kind in order else len(order), kind)
+
+
+def markdown_table(trials: Sequence[Trial], top: int = 10) -> str:
+    """The ``top`` complete trials by score as a markdown table, then what the others are."""
+    done = sorted((t for t in trials if t.complete), key=lambda t: (-t.score, t.number))
+    lines = [
+        "| rank | trial | kind | target | ν_d | ν_e | score | final return |",
+        "|---:|---:|---|---|---:|---:|---:|---:|",
+    ]
+    for rank, trial in enumerate(done[:top], start=1):
+        nu_e = f"{trial.nu_e:.3g}" if "encoder" in TARGET_COEFFS.get(trial.target, ()) else "—"
+        lines.append(
+            f"| {rank} | {trial.number} | {trial.kind} | {trial.target} | {trial.nu_d:.3g} "
+            f"| {nu_e} | {trial.score:.2f} | {trial.final_return:.2f} |"
+        )
+    seeds = ", ".join(map(str, sorted({trial.seed for trial in trials})))
+    steps = ", ".join(map(str, sorted({trial.total_steps for trial in trials})))
+    lines.append("")
+    lines.append(
+        f"{len(done)} of {len(trials)} trials complete (seed {seeds}, {steps} steps); score = "
+        "mean evaluation return after learning begins, the objective the study maximized."
+    )
+    unfinished = [trial for trial in trials if not trial.complete]
+    if unfinished:
+        lines.append(
+            "Not scored: "
+            + "; ".join(f"trial {t.number} ({t.run_dir}): {t.status}" for t in unfinished)
+            + "."
+        )
+    return "\n".join(lines)
+
+
+def best_by_kind(trials: Sequence[Trial]) -> dict[str, Trial]:
+    """The best complete trial of each kind, kinds in the order of the seed's figures."""
+    kinds = sorted({trial.kind for trial in trials if trial.complete}, key=_kind_order)
+    return {kind: best_trial([t for t in trials if t.kind == kind]) for kind in kinds}

@@ -1,0 +1,78 @@
+"""The history of an Optuna study of ν (``hydra/sweeper=optuna_nu``): a CSV, a plot, the best.
+
+    python sota_scripts/study.py multirun/nu_study --out docs/study/nu_study
+    python sota_scripts/study.py SWEEP_DIR --out docs/study/nu_study --revision aa6f8c3
+
+Reads every trial under SWEEP_DIR (the study's ``hydra.sweep.dir``; ``dyne_torchrl.study``), its
+settings and its score as the study computed it (the mean evaluation return after learning
+begins), unfinished trials listed with their status; writes ``<out>.csv`` (one row per trial)
+and ``<out>.png`` (score by trial with the running best, and against ν_d and ν_e) and prints the
+top trials by score as a markdown table, then the best configuration overall and the best of each
+kind as overrides for ``dyne_td3.py``. A run directory does not record its code revision:
+``--revision`` names it in the CSV. Bad input exits with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from dyne_torchrl.study import (
+    best_by_kind,
+    best_trial,
+    markdown_table,
+    plot_study,
+    read_study,
+    write_study_csv,
+)
+from dyne_torchrl.variants import ResultsError
+
+#: The seeds of the reported runs (issue 26: 10 seeds, none a trial used): a configuration tuned
+#: on the tuning seed is rerun on these, beside DynE-TD3 and its null draws on the same seeds.
+REPORTED_SEEDS = "0,1,2,3,4,5,6,7,8,9"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("sweep_dir", type=Path, help="the study's hydra.sweep.dir")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        help="path of the CSV and PNG, without suffix (default: SWEEP_DIR/nu_study)",
+    )
+    parser.add_argument("--top", type=int, default=10, help="rows of the table (%(default)s)")
+    parser.add_argument("--revision", default="", help="the code revision of the trials")
+    args = parser.parse_args(argv)
+    out = args.out or args.sweep_dir / "nu_study"
+    try:
+        trials = read_study(args.sweep_dir, args.revision)
+        best = best_trial(trials)
+        if best is None:
+            raise ResultsError(
+                f"No trial under {args.sweep_dir} is complete yet ("
+                + "; ".join(f"trial {t.number}: {t.status}" for t in trials)
+                + "): wait for the first to finish (each trial's dyne_td3.log shows its progress)."
+            )
+        csv_file = write_study_csv(trials, out.with_name(out.name + ".csv"))
+        png = plot_study(trials, out.with_name(out.name + ".png"))
+    except ResultsError as err:
+        print(f"error: {err}", file=sys.stderr)
+        raise SystemExit(2) from err
+    print(markdown_table(trials, args.top))
+    print(f"\nBest overall (trial {best.number}, score {best.score:.2f}): {best.overrides()}")
+    for kind, trial in best_by_kind(trials).items():
+        print(
+            f"Best of iso={kind} (trial {trial.number}, score {trial.score:.2f}): "
+            f"{trial.overrides()}"
+        )
+    print(
+        "\nA trial is one run of one seed: rerun the best on the reported seeds before reading "
+        f"anything into it, e.g.\n  python sota_scripts/dyne_td3.py -m {best.overrides()} "
+        f"seed={REPORTED_SEEDS}"
+    )
+    print(f"\nWrote {csv_file} and {png}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,173 @@
+"""The ν study read back (``dyne_torchrl.study``, ``sota_scripts/study.py``) from hand-built trial
+directories: scores, unfinished trials, Optuna's record, the CSV and plot, bad input."""
+
+import csv
+import importlib.util
+import math
+import re
+from pathlib import Path
+
+import pytest
+from omegaconf import OmegaConf
+
+from dyne_torchrl.checkpoint import write_eval_log
+from dyne_torchrl.study import (
+    STUDY_COLUMNS,
+    plot_study,
+    read_study,
+    write_study_csv,
+)
+from dyne_torchrl.variants import ResultsError
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def write_trial(
+    sweep,
+    number,
+    history,
+    kind="log",
+    target="both",
+    nu_d=1e-3,
+    nu_e=1e-2,
+    total_steps=300,
+    eval_every=100,
+    init_random_steps=0,
+):
+    """A trial directory as the Optuna sweeper leaves it: .hydra/{config,hydra,overrides}.yaml
+    and, unless ``history`` is None, eval.csv."""
+    trial = sweep / f"trial{number}"
+    (trial / ".hydra").mkdir(parents=True)
+    config = {
+        "env": {"name": "reacher_vertical", "total_steps": 50_000, "eval_every": 1000},
+        "agent": {"name": "dyne_td3", "init_random_steps": init_random_steps},
+        "iso": {"kind": kind, "target": target, "decoder_coeff": nu_d, "encoder_coeff": nu_e},
+        "embedding": {"dataset_size": 100_000, "k": 4, "decoder_seed": None},
+        "seed": 100,
+        "total_steps": total_steps,
+        "eval_every": eval_every,
+        # Saved unresolved by Hydra, and unresolvable outside a Hydra run: must not be read.
+        "cache_dir": "${hydra:runtime.cwd}/.dyne_cache",
+    }
+    overrides = [f"iso={kind}", f"iso.target={target}", f"iso.decoder_coeff={nu_d}"]
+    overrides += [f"iso.encoder_coeff={nu_e}", "seed=100", f"total_steps={total_steps}"]
+    hydra = {"hydra": {"job": {"num": number}, "runtime": {"cwd": "${oc.env:NOWHERE}"}}}
+    for name, content in (("config", config), ("hydra", hydra), ("overrides", overrides)):
+        (trial / ".hydra" / f"{name}.yaml").write_text(OmegaConf.to_yaml(content))
+    if history is not None:
+        write_eval_log(trial, history)
+    return trial
+
+
+def write_results(sweep, best_value):
+    results = {"name": "optuna", "best_params": {"iso": "log"}, "best_value": best_value}
+    (sweep / "optimization_results.yaml").write_text(OmegaConf.to_yaml(results))
+
+
+def test_a_trial_scores_its_mean_return_after_learning_begins(tmp_path):
+    write_trial(tmp_path, 0, [(0, -90.0), (100, -40.0), (200, -30.0), (300, -20.0)])
+    write_trial(
+        tmp_path,
+        1,
+        [(0, -5.0), (100, -60.0), (200, -50.0), (300, -10.0)],
+        init_random_steps=100,
+        kind="iso",
+        target="decoder",
+    )
+    write_results(tmp_path, -30.0)
+    first, second = read_study(tmp_path)
+    assert first.complete and first.score == pytest.approx(-30.0)  # step 0 apart
+    assert first.final_return == -20.0 and first.evaluations == 4
+    assert second.score == pytest.approx(-30.0)  # steps after init_random_steps = 100 only
+    assert (first.kind, first.target, first.nu_d, first.nu_e) == ("log", "both", 1e-3, 1e-2)
+    assert (first.seed, first.total_steps, first.run_dir) == (100, 300, "trial0")
+    assert first.overrides() == (
+        "iso=log iso.target=both iso.decoder_coeff=0.001 iso.encoder_coeff=0.01"
+    )
+    assert second.overrides() == "iso=iso iso.target=decoder iso.decoder_coeff=0.001"  # no ν_e
+
+
+def test_unfinished_trials_are_listed_not_dropped(tmp_path):
+    write_trial(tmp_path, 0, [(0, -90.0), (100, -40.0), (200, -30.0), (300, -20.0)])
+    write_trial(tmp_path, 1, [(0, -90.0), (100, -40.0)])  # killed after its first segment
+    write_trial(tmp_path, 2, None)  # made its directory, never evaluated
+    write_trial(tmp_path, 3, [(0, -9.0), (100, -4.0)], total_steps=100, init_random_steps=100)
+    trials = read_study(tmp_path)  # no optimization_results.yaml yet: the study is running
+    assert [trial.number for trial in trials] == [0, 1, 2, 3]
+    assert [trial.status for trial in trials] == [
+        "complete",
+        "incomplete: 2 of 4 evaluations",
+        "not started: no eval.csv",
+        "unscored: no evaluation after step 100",
+    ]
+    assert all(math.isnan(t.score) and math.isnan(t.final_return) for t in trials[1:])
+
+
+def test_a_best_score_that_optuna_did_not_record_is_refused(tmp_path):
+    write_trial(tmp_path, 0, [(0, -90.0), (100, -40.0), (200, -30.0), (300, -20.0)])
+    write_results(tmp_path, -12.5)
+    with pytest.raises(ResultsError, match=r"best_value of -12\.5.*scores -30\.0.*trial 0"):
+        read_study(tmp_path)
+
+
+def test_the_csv_and_the_plot(tmp_path):
+    sweep = tmp_path / "sweep"
+    for number, (kind, target, nu_d) in enumerate(
+        [("iso", "decoder", 1e-4), ("log", "both", 3e-2), ("harmonic", "both", 0.5)]
+    ):
+        history = [(0, -90.0), (100, -40.0 + number), (200, -30.0 - number), (300, -20.0)]
+        write_trial(sweep, number, history, kind=kind, target=target, nu_d=nu_d)
+    write_trial(sweep, 3, [(0, -90.0)])
+    trials = read_study(sweep)
+    csv_file = write_study_csv(trials, tmp_path / "docs" / "nu_study.csv")
+    with open(csv_file, newline="") as handle:
+        reader = csv.DictReader(handle)
+        rows = list(reader)
+    assert tuple(reader.fieldnames) == STUDY_COLUMNS
+    assert [float(row["nu_d"]) for row in rows] == [1e-4, 3e-2, 0.5, 1e-3]  # exact: repr
+    assert rows[0]["score"] == "-30.0" and rows[3]["score"] == ""  # NaN: an empty cell
+    png = plot_study(trials, tmp_path / "docs" / "nu_study.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(p.name for p in png.parent.iterdir()) == ["nu_study.csv", "nu_study.png"]
+
+
+def study_script():
+    """``sota_scripts/study.py`` as a module (its ``main``)."""
+    spec = importlib.util.spec_from_file_location("study_script", ROOT / "sota_scripts/study.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_script_prints_the_best_as_overrides(tmp_path, capsys):
+    write_trial(
+        tmp_path, 0, [(0, -9.0), (100, -4.0), (200, -3.0), (300, -2.0)], nu_d=0.0123, nu_e=4e-4
+    )
+    write_trial(tmp_path, 1, [(0, -9.0), (100, -8.0), (200, -7.0), (300, -6.0)], kind="iso")
+    study_script().main([str(tmp_path), "--out", str(tmp_path / "out" / "nu_study")])
+    printed = capsys.readouterr().out
+    assert "| 1 | 0 | log | both | 0.0123 | 0.0004 | -3.00 | -2.00 |" in printed
+    best = "iso=log iso.target=both iso.decoder_coeff=0.0123 iso.encoder_coeff=0.0004"
+    assert f"Best overall (trial 0, score -3.00): {best}" in printed
+    assert "Best of iso=iso (trial 1, score -7.00): iso=iso iso.target=both" in printed
+    assert (tmp_path / "out" / "nu_study.csv").is_file()
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda sweep: None, r"holds no trial: .*hydra/sweeper=optuna_nu"),
+        (
+            lambda sweep: (write_trial(sweep, 0, None) / "eval.csv").write_text("step,ret\n0,1\n"),
+            r"trial0/eval\.csv is corrupt .*Remove that run or run it again",
+        ),
+    ],
+    ids=["not a sweep", "corrupt eval.csv"],
+)
+def test_the_script_refuses_bad_input_with_status_2(tmp_path, capsys, make, message):
+    make(tmp_path)
+    with pytest.raises(SystemExit) as exit_:
+        study_script().main([str(tmp_path), "--out", str(tmp_path / "nu_study")])
+    assert exit_.value.code == 2
+    assert re.search(message, capsys.readouterr().err)
+    assert not (tmp_path / "nu_study.csv").exists()
