@@ -22,10 +22,10 @@ from dyne_torchrl.study import (
     best_by_kind,
     best_trial,
     markdown_table,
-    plot_study,
     read_study,
     write_study_csv,
 )
+from dyne_torchrl.study_plot import plot_study
 from dyne_torchrl.variants import ResultsError
 
 #: The seeds of the reported runs (issue 26: 10 seeds, none a trial used): a configuration tuned

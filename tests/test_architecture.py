@@ -40,6 +40,7 @@ LAYERS = [
         "decoder_null",
         "report",
         "study",
+        "study_plot",
     },
     {"__init__"},
 ]

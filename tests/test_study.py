@@ -13,10 +13,10 @@ from omegaconf import OmegaConf
 from dyne_torchrl.checkpoint import write_eval_log
 from dyne_torchrl.study import (
     STUDY_COLUMNS,
-    plot_study,
     read_study,
     write_study_csv,
 )
+from dyne_torchrl.study_plot import plot_study
 from dyne_torchrl.variants import ResultsError
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -5,7 +5,10 @@ that OmegaConf refuses a key the schema lacks and a value of the wrong type whil
 config; :mod:`~dyne_torchrl.config.checks` refuses, before any dataset, embedding or output
 directory is made, what the types cannot say (choices, ranges, whole counts, rules across groups,
 directories that can be written); :mod:`~dyne_torchrl.config.callback` runs those checks as a
-Hydra callback, for a single run and for every job of a multirun before the first starts.
+Hydra callback, for a single run and for every job of a multirun before the first starts;
+:mod:`~dyne_torchrl.config.embedding_schema` derives the embedding groups' schema from the
+settings dataclasses, :mod:`~dyne_torchrl.config.places` tries the folders and the device a run
+needs, and :mod:`~dyne_torchrl.config.naming` names each variant.
 
 The names here are what the scripts and ``conf/*.yaml`` use: ``check_config``, ``ConfigError``,
 ``warn_ignored_settings``, ``register_configs`` and the callback

@@ -19,12 +19,8 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from dyne_torchrl.config.checks import (
-    ConfigError,
-    check_config,
-    config_problems,
-    directory_problems,
-)
+from dyne_torchrl.config.checks import ConfigError, check_config, config_problems
+from dyne_torchrl.config.places import directory_problems
 
 
 def sweep_jobs(config: DictConfig) -> list[list[str]]:

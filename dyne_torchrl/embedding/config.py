@@ -21,18 +21,13 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from dyne_torchrl.data.behaviour import OU_SIGMA, OU_THETA
 from dyne_torchrl.data.pixel_windows import (
     PixelWindowDataset,
     make_pixel_window_dataset,
     pixel_window_dataset_key,
 )
-from dyne_torchrl.data.windows import (
-    OU_SIGMA,
-    OU_THETA,
-    WindowDataset,
-    make_window_dataset,
-    window_dataset_key,
-)
+from dyne_torchrl.data.windows import WindowDataset, make_window_dataset, window_dataset_key
 from dyne_torchrl.objectives.iso_settings import IsoSettings
 
 #: Bump when training changes in a way that makes old model artifacts stale.

@@ -6,13 +6,12 @@ from tensordict import TensorDict
 
 from dyne_torchrl.cache import ArtifactError
 from dyne_torchrl.data import windows as windows_module
+from dyne_torchrl.data.behaviour import OrnsteinUhlenbeckBehaviour, ou_stationary_std
 from dyne_torchrl.data.windows import (
-    OrnsteinUhlenbeckBehaviour,
     cut_windows,
     delta_code,
     generate_windows,
     make_window_dataset,
-    ou_stationary_std,
     training_view,
     whiten_windows,
     whitening_stats,
