@@ -10,7 +10,7 @@ import functools
 from collections.abc import Iterable, Sequence
 
 from dyne_torchrl.anchors import Anchor
-from dyne_torchrl.curves import Curve, value_at
+from dyne_torchrl.curves import Curve, step_label, value_at
 from dyne_torchrl.variants import env_title
 
 #: The steps of the results table by default: where SPEC §7 reads the DynE reference's curves.
@@ -108,4 +108,22 @@ def markdown_table(
                     lambda at, mean, std, n=anchor.seeds: (f"{mean:.1f} ± {std:.1f}", n),
                 )
             )
+        accounting = sample_accounting([c for c in curves if c.env == env])
+        lines += ["", accounting] if accounting else []
     return "\n".join(lines) + "\n"
+
+
+def sample_accounting(curves: Sequence[Curve]) -> str:
+    """The line under a table that says how many random env steps each variant's embedding
+    took before RL (steps above are RL steps), when any variant took some; '' otherwise."""
+    if not any(curve.embedding_steps for curve in curves):
+        return ""
+    counts = [
+        f"{curve.variant} {'unknown' if n is None else step_label(n)}"
+        for curve in curves
+        for n in [curve.embedding_steps]
+    ]
+    return (
+        "Random env steps before the first RL step (the embedding's dataset, not on the x-axis "
+        "above): " + "; ".join(counts) + "."
+    )

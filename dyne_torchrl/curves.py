@@ -36,6 +36,9 @@ class Curve:
     low: np.ndarray
     high: np.ndarray
     seeds: np.ndarray
+    #: The random env steps of the variant's embedding dataset before RL (0 for TD3; None when
+    #: its runs do not say or differ): what a curve against RL steps leaves out.
+    embedding_steps: int | None = None
 
 
 def bootstrap_ci(
@@ -95,7 +98,9 @@ def learning_curves(runs: Sequence[Run], confidence: float = 0.95, seed: int = 0
     ):
         steps, values = seed_curves(members)
         stats = bootstrap_ci(values, confidence, seed=seed)
-        curves.append(Curve(env, variant, steps.astype(int), *stats))
+        random_steps = {run.embedding_steps for run in members}
+        embedding_steps = random_steps.pop() if len(random_steps) == 1 else None
+        curves.append(Curve(env, variant, steps.astype(int), *stats, embedding_steps))
     return curves
 
 

@@ -22,7 +22,7 @@ import numpy as np
 import yaml
 from omegaconf import OmegaConf
 
-from dyne_torchrl.checkpoint import EVAL_LOG, read_eval_log
+from dyne_torchrl.checkpoint import EVAL_LOG, atomic_file, read_eval_log
 from dyne_torchrl.config import ConfigError
 from dyne_torchrl.config.naming import variant_name
 from dyne_torchrl.variants import ResultsError, env_order, variant_sort_key
@@ -197,7 +197,7 @@ def write_curves(runs: Sequence[Run], path: str | os.PathLike, revision: str = "
             f"No code revision for {', '.join(missing)}: a run directory does not record it; "
             "name the commit the runs came from (--revision)."
         )
-    with open(path, "w", newline="") as handle:
+    with atomic_file(path, ".tmp.csv") as tmp, open(tmp, "w", newline="") as handle:
         writer = csv.writer(handle, lineterminator="\n")
         writer.writerow(CURVE_COLUMNS)
         for run in sorted(runs, key=_file_order):

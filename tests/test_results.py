@@ -13,7 +13,7 @@ from omegaconf import OmegaConf
 from dyne_torchrl.anchors import read_anchors
 from dyne_torchrl.checkpoint import write_eval_log
 from dyne_torchrl.curve_table import few_seeds_caveat, markdown_table
-from dyne_torchrl.curves import bootstrap_ci, learning_curves, step_label
+from dyne_torchrl.curves import Curve, bootstrap_ci, learning_curves, step_label
 from dyne_torchrl.report import summarize
 from dyne_torchrl.runs import (
     CURVE_COLUMNS,
@@ -409,3 +409,17 @@ def test_the_plot_script_exports_the_curves_it_plots(sweep):
     from_file = (csv_file.parent / "curves.md").read_text()
     assert "7 runs (code revision aa6f8c3)." in from_file
     assert from_file.replace(" (code revision aa6f8c3)", "") == from_dirs
+
+
+def test_tables_say_how_many_random_steps_each_embedding_took():
+    steps, values = np.array([0, 1000]), np.array([-50.0, -20.0])
+    dyne = Curve(
+        "halfcheetah", "DynE-TD3", steps, values, values, values, np.array([3, 3]), 400_000
+    )
+    td3 = Curve("halfcheetah", "TD3", steps, values, values, values, np.array([3, 3]), 0)
+    table = markdown_table([td3, dyne], steps=(1000,))
+    assert table.rstrip().endswith(
+        "Random env steps before the first RL step (the embedding's dataset, not on the x-axis "
+        "above): TD3 0; DynE-TD3 400k."
+    )
+    assert "Random env steps" not in markdown_table([td3], steps=(1000,))  # nothing to account
