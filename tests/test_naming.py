@@ -98,6 +98,14 @@ def test_embedding_and_td3_settings_that_make_another_variant_are_named():
     assert variant_name(ablation) == "DynE-TD3 (10k windows, k=2, d_z=12)"
     defaults = config(**{"embedding.dataset_size": 100000, "embedding.k": 4})
     assert variant_name(defaults) == "DynE-TD3"
+    ou = {"embedding.behaviour": "ou", "embedding.ou_theta": 0.25, "embedding.ou_sigma": 1.0}
+    assert variant_name(config(**ou)) == "DynE-TD3 (OU data)"
+    assert variant_name(config(**{**ou, "embedding.ou_sigma": 0.5})) == (
+        "DynE-TD3 (OU data θ=0.25 σ=0.5)"
+    )
+    box = {"agent.latent_box": "quantile", "agent.latent_quantile": 0.99}
+    assert variant_name(config(**box)) == "DynE-TD3 (quantile box q=0.99)"
+    assert variant_name(config(**{"agent.latent_box": "max"})) == "DynE-TD3"
     # TD3 has no embedding: its dataset settings are not its variant; the TD3 profile is.
     paper = config("td3", **{"embedding.dataset_size": 10000, "env.td3.name": "paper_2018"})
     assert variant_name(paper) == "TD3 (TD3 2018 settings)"
@@ -110,11 +118,13 @@ def test_the_path_name_is_one_directory_name_that_keeps_variants_apart():
         == "iso-TD3_nu_d=0.01_sum-over-the-batch"
     )
     assert path_name("DynE-SAC (α_0=0.05, null)") == "DynE-SAC_alpha_0=0.05_null"
+    assert path_name("DynE-TD3 (OU data θ=0.25 σ=0.5)") == "DynE-TD3_OU-data-theta=0.25-sigma=0.5"
     names = [
         variant_name(iso(kind, nu_d=nu)) for kind in ("iso", "log") for nu in (1e-4, 0.01, 0.1)
     ]
     paths = [path_name(name) for name in names]
-    assert len(set(paths)) == len(paths) and not any(c in "".join(paths) for c in " (),/ν")
+    assert len(set(paths)) == len(paths) and not any(c in "".join(paths) for c in " (),/")
+    assert all(path.isascii() for path in paths)
 
 
 def _compose(*overrides):

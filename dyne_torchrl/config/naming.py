@@ -22,6 +22,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from dyne_torchrl.config.checks import ConfigError
+from dyne_torchrl.data.behaviour import OU_SIGMA, OU_THETA
 
 #: The seed's names of the regularizers (eq. 11-13), and IRVAE's relaxed distortion.
 ISO_NAMES = {"iso": "iso", "log": "iso-log", "harmonic": "iso-harmonic", "relaxed": "relaxed"}
@@ -66,7 +67,8 @@ def variant_name(cfg: DictConfig | Mapping[str, Any]) -> str:
 
     Notes, in this order: ν_d / ν_e away from Table 1's (for the maps ``iso.target`` names),
     ``iso.reduction=sum``; the embedding's dataset size and plan length k away from DynE's, its
-    latent size when set (``d_z=12``); DynE-SAC's ``alpha_init`` and target away from
+    latent size when set (``d_z=12``), OU random behaviour (``OU data``), DynE-TD3's quantile
+    latent box (``quantile box q=0.99``); DynE-SAC's ``alpha_init`` and target away from
     ``conf/dyne_sac.yaml``'s; the env's TD3 profile when not its default (``env/td3=paper_2018``);
     and ``null`` (ν = 0) or ``redrawn decoder`` when ``embedding.decoder_seed`` is set. Raises
     :class:`~dyne_torchrl.config.ConfigError` for an agent, iso kind or target it cannot name.
@@ -115,6 +117,12 @@ def _embedding_notes(get) -> list[str]:
         notes.append(f"k={int(k)}")
     if (embed_dim := get("embedding.embed_dim")) is not None:
         notes.append(f"d_z={int(embed_dim)}")
+    if get("embedding.behaviour", "uniform") == "ou":
+        theta, sigma = float(get("embedding.ou_theta")), float(get("embedding.ou_sigma"))
+        defaults = (theta, sigma) == (OU_THETA, OU_SIGMA)
+        notes.append("OU data" if defaults else f"OU data θ={theta:g} σ={sigma:g}")
+    if get("agent.latent_box", "max") == "quantile":
+        notes.append(f"quantile box q={float(get('agent.latent_quantile')):g}")
     return notes
 
 
@@ -165,7 +173,9 @@ def path_name(variant: str) -> str:
     base, _, notes = variant.partition(" (")
     parts = [base, *filter(None, notes.rstrip(")").split(", "))]
     text = "_".join(part.replace(" ", "-") for part in parts)
-    return text.replace("ν", "nu").replace("α", "alpha")
+    for greek, latin in (("ν", "nu"), ("α", "alpha"), ("θ", "theta"), ("σ", "sigma")):
+        text = text.replace(greek, latin)
+    return text
 
 
 def run_path(cfg: DictConfig) -> str:
