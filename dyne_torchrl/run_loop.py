@@ -37,6 +37,8 @@ from tensordict import TensorDictBase
 from dyne_torchrl import checkpoint
 from dyne_torchrl.cache import ArtifactError
 from dyne_torchrl.config import ConfigError
+from dyne_torchrl.config.schema import AgentSchema
+from dyne_torchrl.data.behaviour import OU_SIGMA, OU_THETA
 
 log = logging.getLogger(__name__)
 
@@ -48,10 +50,10 @@ digits. Every other setting changes the run, and a resume with another value is 
 ADDED_SETTINGS = {
     "embedding.embed_dim": None,
     "embedding.behaviour": "uniform",
-    "embedding.ou_theta": 0.25,
-    "embedding.ou_sigma": 1.0,
+    "embedding.ou_theta": OU_THETA,
+    "embedding.ou_sigma": OU_SIGMA,
     "agent.latent_box": "max",
-    "agent.latent_quantile": 0.99,
+    "agent.latent_quantile": AgentSchema.latent_quantile,
     "env.td3.name": "current",
 }
 """Settings added after checkpoints began recording their config, each at the value that runs

@@ -22,6 +22,7 @@ import yaml
 from omegaconf import OmegaConf
 
 from dyne_torchrl.checkpoint import EVAL_LOG, atomic_file
+from dyne_torchrl.objectives.iso_settings import ISO_TARGETS
 from dyne_torchrl.runs import read_run
 from dyne_torchrl.scores import learning_score
 from dyne_torchrl.variants import ResultsError
@@ -55,8 +56,12 @@ COMPLETE = "complete"
 #: The interval ν_d and ν_e are drawn from (conf/hydra/sweeper/optuna_nu.yaml), drawn whole.
 NU_INTERVAL = (1e-5, 1.0)
 
-#: Which coefficients a target's regularizer uses: ν_e means nothing to a decoder-only trial.
-TARGET_COEFFS = {"decoder": ("decoder",), "encoder": ("encoder",), "both": ("decoder", "encoder")}
+#: Which coefficients a target's regularizer uses (ν_e means nothing to a decoder-only trial), ν_d
+#: first: the maps of ``iso.target`` (``ISO_TARGETS``) in the order of the overrides.
+TARGET_COEFFS = {
+    target: tuple(m for m in ("decoder", "encoder") if m in maps)
+    for target, maps in ISO_TARGETS.items()
+}
 
 
 @dataclass(frozen=True)

@@ -4,14 +4,16 @@
 # 150k on seeds 0-4 (the sweep's 50k runs continued exactly: total_steps is resume-free).
 # Resumable: rerun (resume=true on the same dirs; the study replays its trials exactly).
 set -uo pipefail
-OUT=/work/runs/null26
-export OMP_NUM_THREADS=1 MUJOCO_GL=egl DYNE_CACHE=/work/runs/cache
+# RUNS: the folder outside the repository that holds the frozen code copies, venvs, cache, outputs.
+RUNS=${RUNS:?set RUNS, e.g. RUNS=$HOME/runs}
+OUT=$RUNS/null26
+export OMP_NUM_THREADS=1 MUJOCO_GL=egl DYNE_CACHE=$RUNS/cache
 common=(env=reacher_vertical obs=state resume=true hydra/launcher=joblib hydra.launcher.n_jobs=2)
 log() { echo "$(date -u +%FT%TZ) $*" >> "$OUT/driver.log"; }
 
 # The study runs from the code that has its search space (iso.target in {decoder, both}).
 STUDY_CODE=${STUDY_CODE:?set STUDY_CODE to the frozen copy of the study commit}
-( . /work/runs/venv2/bin/activate; cd "$STUDY_CODE"
+( . $RUNS/venv2/bin/activate; cd "$STUDY_CODE"
   log "start study ($STUDY_CODE)"
   python sota_scripts/dyne_td3.py -m "${common[@]}" hydra/sweeper=optuna_nu hydra.sweeper.n_jobs=2 \
     seed=100 total_steps=25000 "hydra.sweep.dir=$OUT/study" 'hydra.sweep.subdir=trial${hydra.job.num}' \
@@ -19,7 +21,7 @@ STUDY_CODE=${STUDY_CODE:?set STUDY_CODE to the frozen copy of the study commit}
   log "end study rc=$?" )
 
 # The ablation and TD3's longer runs from the sweep's code.
-( . /work/runs/venv/bin/activate; cd /work/runs/code_aa6f8c3
+( . $RUNS/venv/bin/activate; cd $RUNS/code_aa6f8c3
   for size in 10000 25000; do
     log "start windows$size"
     python sota_scripts/dyne_td3.py -m "${common[@]}" agent=dyne_td3 iso=none total_steps=50000 \

@@ -4,10 +4,12 @@
 # baselines (current and paper_2018 TD3 settings, TD3 and DynE-TD3, 4 seeds, 300k steps).
 # Resumable: rerun (resume=true on the same dirs).
 set -uo pipefail
-OUT=/work/runs/gym28
+# RUNS: the folder outside the repository that holds the frozen code copies, venvs, cache, outputs.
+RUNS=${RUNS:?set RUNS, e.g. RUNS=$HOME/runs}
+OUT=$RUNS/gym28
 CODE=${CODE28:?set CODE28 to the frozen copy of the commit with the factor settings}
-export OMP_NUM_THREADS=1 MUJOCO_GL=egl DYNE_CACHE=/work/runs/cache
-. /work/runs/venv2/bin/activate
+export OMP_NUM_THREADS=1 MUJOCO_GL=egl DYNE_CACHE=$RUNS/cache
+. $RUNS/venv2/bin/activate
 cd "$CODE"
 mkdir -p "$OUT"
 log() { echo "$(date -u +%FT%TZ) $*" >> "$OUT/driver.log"; }

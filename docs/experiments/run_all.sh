@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # The queued experiments, in order, each resumable: rerun this after an interruption.
-#   cd /work/runs && nohup setsid ./run_all.sh > run_all.out 2>&1 < /dev/null &
+#   cd "$RUNS" && RUNS=$PWD nohup setsid ./run_all.sh > run_all.out 2>&1 < /dev/null &
 set -uo pipefail
-cd /work/runs
+# RUNS: the folder outside the repository that holds the frozen code copies, venvs, cache, outputs.
+export RUNS=${RUNS:?set RUNS, e.g. RUNS=$HOME/runs}
+cd "$RUNS"
 ./sweep26.sh
-STUDY_CODE=$(cat /work/runs/NEW_CODE) ./phase2.sh
-CODE28=$(cat /work/runs/NEW_CODE) ./phase3.sh
+STUDY_CODE=$(cat "$RUNS/NEW_CODE") ./phase2.sh
+CODE28=$(cat "$RUNS/NEW_CODE") ./phase3.sh

@@ -2,10 +2,12 @@
 # Issue 26: ReacherVertical from states, 50k steps, 10 seeds, every variant and the nu = 0 null,
 # from the frozen main commit aa6f8c3. Resumable: rerun this script (resume=true on the same dirs).
 set -uo pipefail
-CODE=/work/runs/code_aa6f8c3
-OUT=/work/runs/null26
-export OMP_NUM_THREADS=1 MUJOCO_GL=egl DYNE_CACHE=/work/runs/cache
-. /work/runs/venv/bin/activate
+# RUNS: the folder outside the repository that holds the frozen code copies, venvs, cache, outputs.
+RUNS=${RUNS:?set RUNS, e.g. RUNS=$HOME/runs}
+CODE=$RUNS/code_aa6f8c3
+OUT=$RUNS/null26
+export OMP_NUM_THREADS=1 MUJOCO_GL=egl DYNE_CACHE=$RUNS/cache
+. $RUNS/venv/bin/activate
 cd "$CODE"
 SEEDS=${SEEDS:-0,1,2,3,4,5,6,7,8,9}
 common=(env=reacher_vertical obs=state total_steps=50000 resume=true

@@ -17,12 +17,22 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Mapping, Sequence
+from dataclasses import fields
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
 from dyne_torchrl.config.checks import ConfigError
+from dyne_torchrl.config.schema import RAW_ACTION_AGENTS
 from dyne_torchrl.data.behaviour import OU_SIGMA, OU_THETA
+from dyne_torchrl.embedding.config import ActionEmbeddingSettings
+from dyne_torchrl.objectives.iso_settings import ISO_TARGETS, IsoSettings
+
+
+def _defaults(settings: type) -> dict[str, Any]:
+    """A settings dataclass's field defaults, by field name."""
+    return {item.name: item.default for item in fields(settings)}
+
 
 #: The seed's names of the regularizers (eq. 11-13), and IRVAE's relaxed distortion.
 ISO_NAMES = {"iso": "iso", "log": "iso-log", "harmonic": "iso-harmonic", "relaxed": "relaxed"}
@@ -49,17 +59,19 @@ VARIANTS = (
     ),
 )
 
-#: The seed's Table 1 weights: a variant at other weights says which in its name.
-PAPER_COEFFS = {"decoder": 1e-4, "encoder": 1e-3}
+#: The seed's Table 1 weights (IsoSettings' defaults): a variant at other weights says which.
+PAPER_COEFFS = {
+    "decoder": _defaults(IsoSettings)["decoder_coeff"],
+    "encoder": _defaults(IsoSettings)["encoder_coeff"],
+}
 
-#: The embedding's defaults (conf/embedding/state.yaml, DynE's): a run away from them says so.
-EMBEDDING_DEFAULTS = {"dataset_size": 100_000, "k": 4}
+#: The embedding's defaults (DynE's, ActionEmbeddingSettings'): a run away from them says so.
+EMBEDDING_DEFAULTS = {
+    name: _defaults(ActionEmbeddingSettings)[name] for name in ("dataset_size", "k")
+}
 
 #: The env's TD3 settings that are not the task's default (``conf/env/td3/``), by their name.
 TD3_PROFILE_NOTES = {"paper_2018": "TD3 2018 settings"}
-
-#: Agents that act on raw actions: no embedding, so no iso or embedding note applies.
-RAW_ACTION_AGENTS = ("td3", "pixel_td3")
 
 
 def variant_name(cfg: DictConfig | Mapping[str, Any]) -> str:
@@ -85,10 +97,9 @@ def variant_name(cfg: DictConfig | Mapping[str, Any]) -> str:
     name = _base_name(agent, iso_kind, target)
     notes = []
     if iso_kind is not None:
-        maps = {"decoder": ("decoder",), "both": ("encoder", "decoder"), "encoder": ("encoder",)}
         weights = {"decoder": get("iso.decoder_coeff"), "encoder": get("iso.encoder_coeff")}
         for stage, value in weights.items():
-            if stage in maps[target] and value is not None and value != PAPER_COEFFS[stage]:
+            if stage in ISO_TARGETS[target] and value is not None and value != PAPER_COEFFS[stage]:
                 notes.append(f"ν_{stage[0]}={float(value):g}")
         if get("iso.reduction", "mean") != "mean":
             notes.append(f"{get('iso.reduction')} over the batch")
