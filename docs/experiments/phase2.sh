@@ -1,15 +1,17 @@
 #!/usr/bin/env bash
-# Issue 26, after sweep26.sh: the ν study (Optuna, tuning seed 100, 25k steps, 30 trials), the
-# dataset-size ablation (DynE-TD3 with 10k and 25k windows, seeds 0-4, 50k steps) and TD3 to
-# 150k on seeds 0-4 (the sweep's 50k runs continued exactly: total_steps is resume-free).
+# Issue 26, after sweep26.sh: the ν study (Optuna, tuning seed 100, 25k steps, 30 trials), then on
+# two lanes (lanes.sh) the dataset-size ablation (DynE-TD3 with 10k and 25k windows, seeds 0-4,
+# 50k steps), DynE-SAC on seeds 0-9 (25k steps, beside the sweep's DynE-TD3 runs cut at 25k) and
+# TD3 to 150k on seeds 0-4 (copies of the sweep's 50k runs, continued exactly: total_steps is
+# resume-free).
 # Resumable: rerun (resume=true on the same dirs; the study replays its trials exactly).
 set -uo pipefail
 # RUNS: the folder outside the repository that holds the frozen code copies, venvs, cache, outputs.
 RUNS=${RUNS:?set RUNS, e.g. RUNS=$HOME/runs}
 OUT=$RUNS/null26
-export OMP_NUM_THREADS=1 MUJOCO_GL=egl DYNE_CACHE=$RUNS/cache
+export OMP_NUM_THREADS=1 MUJOCO_GL=egl DYNE_CACHE=$RUNS/cache LOG=$OUT/driver.log
 common=(env=reacher_vertical obs=state resume=true hydra/launcher=joblib hydra.launcher.n_jobs=2)
-log() { echo "$(date -u +%FT%TZ) $*" >> "$OUT/driver.log"; }
+log() { echo "$(date -u +%FT%TZ) $*" >> "$LOG"; }
 
 # The study runs from the code that has its search space (iso.target in {decoder, both}).
 STUDY_CODE=${STUDY_CODE:?set STUDY_CODE to the frozen copy of the study commit}
@@ -20,21 +22,25 @@ STUDY_CODE=${STUDY_CODE:?set STUDY_CODE to the frozen copy of the study commit}
     >> "$OUT/study.log" 2>&1
   log "end study rc=$?" )
 
-# The ablation and TD3's longer runs from the sweep's code.
+# The ablation, DynE-SAC and TD3's longer runs from the sweep's code.
+jobs=$OUT/phase2.jobs
+{ for size in 10000 25000; do for seed in 0 1 2 3 4; do
+    echo "dyne_td3 $OUT/windows$size/seed$seed env=reacher_vertical obs=state agent=dyne_td3" \
+         "iso=none total_steps=50000 embedding.dataset_size=$size seed=$seed"
+  done; done
+  for seed in 0 1 2 3 4 5 6 7 8 9; do
+    echo "dyne_sac $OUT/dyne_sac/seed$seed env=reacher_vertical obs=state seed=$seed"
+  done
+  for seed in 0 1 2 3 4; do
+    echo "dyne_td3 $OUT/td3_150k/seed$seed env=reacher_vertical obs=state agent=td3" \
+         "total_steps=150000 seed=$seed"
+  done; } > "$jobs"
+mkdir -p "$OUT/td3_150k"
+for seed in 0 1 2 3 4; do  # the originals stay at 50k
+  [ -d "$OUT/td3_150k/seed$seed" ] || cp -a "$OUT/td3/seed$seed" "$OUT/td3_150k/seed$seed"
+done
 ( . $RUNS/venv/bin/activate; cd $RUNS/code_aa6f8c3
-  for size in 10000 25000; do
-    log "start windows$size"
-    python sota_scripts/dyne_td3.py -m "${common[@]}" agent=dyne_td3 iso=none total_steps=50000 \
-      embedding.dataset_size=$size seed=0,1,2,3,4 "hydra.sweep.dir=$OUT/windows$size" \
-      'hydra.sweep.subdir=seed${seed}' >> "$OUT/windows$size.log" 2>&1
-    log "end windows$size rc=$?"
-  done
-  mkdir -p "$OUT/td3_150k"
-  for seed in 0 1 2 3 4; do  # copies of the 50k runs, continued (the originals stay at 50k)
-    [ -d "$OUT/td3_150k/seed$seed" ] || cp -a "$OUT/td3/seed$seed" "$OUT/td3_150k/seed$seed"
-  done
-  log "start td3_150k"
-  python sota_scripts/dyne_td3.py -m "${common[@]}" agent=td3 total_steps=150000 seed=0,1,2,3,4 \
-    "hydra.sweep.dir=$OUT/td3_150k" 'hydra.sweep.subdir=seed${seed}' >> "$OUT/td3_150k.log" 2>&1
-  log "end td3_150k rc=$?" )
+  log "start phase2 lanes"
+  "$RUNS/lanes.sh" "$jobs"
+  log "end phase2 lanes rc=$?" )
 log "phase2 done"

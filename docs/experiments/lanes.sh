@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Runs the jobs of a file on two lanes (one per core), each line "SCRIPT RUN_DIR OVERRIDES...":
+# sota_scripts/SCRIPT.py resume=true hydra.run.dir=RUN_DIR OVERRIDES, its output in RUN_DIR.log,
+# from the current directory (a frozen code copy, its venv active). A lane takes the next job as
+# soon as its own ends: a Hydra multirun of 3 or 5 seeds on 2 joblib workers leaves a core idle
+# for the odd seed's whole run (7 factors x 3 seeds: 14 rounds there, 11 here). Resumable: rerun
+# it, a finished run resumes at its last step and exits.
+#   LOG=$OUT/driver.log ./lanes.sh JOBFILE [LANES]
+set -uo pipefail
+JOBS=${1:?usage: LOG=FILE lanes.sh JOBFILE [LANES]}
+LANES=${2:-2}
+export LOG=${LOG:?set LOG to the driver log}
+run_one() {
+  local words
+  read -ra words <<< "$1"
+  local script=${words[0]} dir=${words[1]}
+  mkdir -p "$(dirname "$dir")"
+  echo "$(date -u +%FT%TZ) start $dir" >> "$LOG"
+  python "sota_scripts/$script.py" resume=true "hydra.run.dir=$dir" "${words[@]:2}" \
+    >> "$dir.log" 2>&1
+  echo "$(date -u +%FT%TZ) end $dir rc=$?" >> "$LOG"
+}
+export -f run_one
+grep -v -e '^[[:space:]]*#' -e '^[[:space:]]*$' "$JOBS" \
+  | xargs -d '\n' -P "$LANES" -I{} bash -c 'run_one "$1"' _ {}
