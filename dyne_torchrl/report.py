@@ -4,7 +4,8 @@
 learning curves and table (:mod:`dyne_torchrl.curves`, :mod:`dyne_torchrl.curve_table`) beside
 rliable's aggregate statistics and performance profiles (:mod:`dyne_torchrl.aggregates`) and,
 where the runs hold null draws, their effects against the decoder-noise null
-(:mod:`dyne_torchrl.decoder_null`).
+(:mod:`dyne_torchrl.decoder_null`) and the verdicts on the seed's claims
+(:mod:`dyne_torchrl.verdicts`).
 
 A markdown file's generated tables sit between markers that say how to make them::
 
@@ -36,6 +37,7 @@ from dyne_torchrl.decoder_null import null_table
 from dyne_torchrl.runs import Run, load_runs, shifted, truncated
 from dyne_torchrl.scores import run_score
 from dyne_torchrl.variants import ResultsError
+from dyne_torchrl.verdicts import verdict_table
 
 #: The x-axis label of curves whose DynE runs start after their embedding's random steps.
 INTERACTION_LABEL = "environment steps, the embedding's random steps included"
@@ -90,6 +92,7 @@ def summarize(
     anchors: Sequence[Anchor] = (),
     include_untrained: bool = False,
     interaction: bool = False,
+    finished_only: bool = False,
 ) -> tuple[Path, Path]:
     """Plot the runs of ``sources`` (sweep directories or curves files) to
     ``<out_dir>/<name>.png``, their performance profiles to ``<name>-profiles.png``, and
@@ -104,11 +107,12 @@ def summarize(
     evaluation). ``include_untrained``: score every evaluation, step 0 included (the tables
     before issue 26).
     ``interaction``: curves against all the env steps a run used, its embedding's random steps
-    first (the scores do not depend on it). ``anchors``: published curves drawn and tabulated
+    first (the scores do not depend on it). ``finished_only``: leave out the runs short of their
+    ``total_steps`` (a sweep in progress). ``anchors``: published curves drawn and tabulated
     beside the runs of their environment (an :class:`~dyne_torchrl.anchors.AnchorError` if none
     is for the runs' environments)."""
     reps = REPS if reps is None else reps
-    runs = windowed(load_runs(sources), until, since)
+    runs = windowed(load_runs(sources, finished_only), until, since)
     anchors = anchors_for(anchors, {run.env for run in runs})
     curves = learning_curves([shifted(run) for run in runs] if interaction else runs)
     xlabel = INTERACTION_LABEL if interaction else "environment steps"
@@ -155,6 +159,8 @@ OPTION_TYPES: dict[str, Callable[[str], object]] = {
     "seed": int,
     "include_untrained": _flag,
     "include_baseline": _flag,
+    "claims": str,
+    "versus": str,
 }
 _COMMON = ("source", "env", "since", "until")
 #: The options each kind of marked table takes (``source`` is required).
@@ -162,6 +168,7 @@ TABLE_OPTIONS = {
     "curves": (*_COMMON, "steps", "interaction", "anchors"),
     "statistics": (*_COMMON, "baseline", "reps", "seed", "include_untrained"),
     "null": (*_COMMON, "baseline", "reps", "seed", "include_untrained", "include_baseline"),
+    "verdict": (*_COMMON, "claims", "baseline", "versus", "reps", "seed", "include_untrained"),
 }
 
 OPENING = re.compile(r"<!-- table:([\w.-]+)")
@@ -186,6 +193,8 @@ def marker_options(name: str, text: str) -> dict[str, object]:
             f"table {name}: a {kind} table takes source= and {', '.join(TABLE_OPTIONS[kind][1:])}"
             f"{'; not ' + ', '.join(unknown) if unknown else ''}."
         )
+    if kind == "verdict" and "claims" not in words:
+        raise ResultsError(f'table {name}: a verdict table needs claims="VARIANT: LABEL; ...".')
     try:
         options = {key: OPTION_TYPES[key](value) for key, value in words.items()}
     except ValueError as err:
@@ -215,6 +224,8 @@ def marked_table(options: dict[str, object], base: Path) -> str:
         return header + (INTERACTION_NOTE if interaction else "") + table
     if kind == "statistics":
         return header + statistics_table(runs, **options)
+    if kind == "verdict":
+        return header + verdict_table(runs, **options)
     return header + null_table(runs, **options)
 
 

@@ -50,6 +50,8 @@ class Run:
     None where its config does not say). ``learning_starts``: the raw step after which its agent
     updates (``agent.init_random_steps``): evaluations at or before it are of an untrained actor.
     ``revision``: the code revision it ran from, where a curves file records it ("" otherwise).
+    ``total_steps``: the raw steps its config asks for (None from a curves file, which holds
+    finished runs): a run whose last evaluation is short of it is still running, or was stopped.
     """
 
     path: Path
@@ -62,6 +64,12 @@ class Run:
     embedding_steps: int | None = 0
     learning_starts: int = 0
     revision: str = ""
+    total_steps: int | None = None
+
+    @property
+    def finished(self) -> bool:
+        """Whether the run reached its ``total_steps`` (always, where it is not known)."""
+        return self.total_steps is None or int(self.steps[-1]) >= self.total_steps
 
 
 def read_run(eval_file: Path) -> Run:
@@ -115,6 +123,7 @@ def read_run(eval_file: Path) -> Run:
         decoder_seed=decoder_seed,
         embedding_steps=0 if agent == "td3" else embedding_steps(get),
         learning_starts=int(get("agent.init_random_steps", 0)),
+        total_steps=None if get("total_steps") is None else int(get("total_steps")),
     )
 
 
@@ -275,10 +284,12 @@ def read_curves(path: str | os.PathLike) -> list[Run]:
     return counted_once(runs)
 
 
-def load_runs(sources: Iterable[str | os.PathLike]) -> list[Run]:
-    """The runs of ``sources``: curves files (``.csv``) and sweep directories, each run once."""
+def load_runs(sources: Iterable[str | os.PathLike], finished_only: bool = False) -> list[Run]:
+    """The runs of ``sources``: curves files (``.csv``) and sweep directories, each run once;
+    ``finished_only``: without the runs short of their ``total_steps`` (a sweep in progress)."""
     sources = [Path(source) for source in sources]
     files = [source for source in sources if source.suffix == ".csv"]
     dirs = [source for source in sources if source.suffix != ".csv"]
     runs = [run for file in files for run in read_curves(file)]
-    return counted_once(runs + (find_runs(dirs) if dirs or not files else []))
+    runs = counted_once(runs + (find_runs(dirs) if dirs or not files else []))
+    return [run for run in runs if run.finished] if finished_only else runs

@@ -25,7 +25,8 @@ task, e.g. ``docs/anchors/td3_fujimoto2018.csv`` (TD3's own HalfCheetah and Hopp
 format: :mod:`dyne_torchrl.anchors`). ``--export FILE`` also writes the runs' curves to a curves
 file (one row per run and evaluation step), the source of the tables in ``docs/``
 (``sota_scripts/tables.py``); a run directory does not record its code revision: ``--revision``
-names it.
+names it. ``--finished`` leaves out (and names) the runs short of their ``total_steps``, so that
+a sweep in progress exports and plots its finished runs only.
 """
 
 from __future__ import annotations
@@ -102,6 +103,11 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--export", type=Path, help="also write the runs' curves to this CSV")
     parser.add_argument(
+        "--finished",
+        action="store_true",
+        help="leave out runs short of their total_steps (a sweep in progress), naming them",
+    )
+    parser.add_argument(
         "--revision", default="", help="the code revision of the runs, for --export"
     )
     args = parser.parse_args(argv)
@@ -110,8 +116,15 @@ def main(argv: list[str] | None = None) -> None:
     )
     try:
         anchors = [anchor for path in args.anchors for anchor in read_anchors(path)]
+        if args.finished:
+            running = [r for r in load_runs(args.sweep_dirs) if not r.finished]
+            for run in running:
+                at = f"at {run.steps[-1]} of {run.total_steps}"
+                print(f"left out, in progress: {run.path} ({at})")
         if args.export is not None:
-            exported = write_curves(load_runs(args.sweep_dirs), args.export, args.revision)
+            exported = write_curves(
+                load_runs(args.sweep_dirs, args.finished), args.export, args.revision
+            )
         png, table = summarize(
             args.sweep_dirs,
             out,
@@ -124,6 +137,7 @@ def main(argv: list[str] | None = None) -> None:
             anchors=anchors,
             include_untrained=args.include_step0,
             interaction=args.interaction,
+            finished_only=args.finished,
         )
     except (AnchorError, ResultsError) as err:
         raise SystemExit(f"error: {err}") from err

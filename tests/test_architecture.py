@@ -28,7 +28,8 @@ LAYERS = [
     {"agents"},  # one module per agent kind: its builder, runtime object and update
     {"builders"},  # the assembly the agents share (embedding, envs, collector, logger)
     # documents from finished runs: published curves, variant names, runs and curves files,
-    # learning curves and their table, scores, rliable aggregates, the decoder-noise null, report
+    # learning curves and their table, scores, rliable aggregates, the decoder-noise null, the
+    # verdicts on the seed's claims, report
     {
         "anchors",
         "variants",
@@ -38,6 +39,7 @@ LAYERS = [
         "scores",
         "aggregates",
         "decoder_null",
+        "verdicts",
         "report",
         "study",
         "study_plot",

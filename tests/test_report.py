@@ -102,6 +102,8 @@ def test_a_curves_table_can_count_interaction(doc):
         ("kind=statistics source=a.csv interaction=true", "not interaction"),
         ("kind=null source=a.csv include_baseline=yes", "expected true or false"),
         ("kind=curves source=a.csv steps=1k", "could not convert"),
+        ("kind=verdict source=a.csv", "a verdict table needs claims="),
+        ("kind=verdict source=a.csv claims=x include_baseline=true", "not include_baseline"),
     ],
 )
 def test_a_bad_marker_is_named(options, message):

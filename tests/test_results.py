@@ -43,6 +43,7 @@ def write_run(
     decoder_seed=None,
     coeffs=None,
     init_random_steps=0,
+    total_steps=None,
 ):
     """A run directory as dyne_td3.py leaves it: eval.csv and .hydra/config.yaml."""
     draw = "" if decoder_seed is None else f"_dseed{decoder_seed}"
@@ -54,6 +55,7 @@ def write_run(
         "iso": {"kind": kind, "target": target, **(coeffs or {})},
         "embedding": {"dataset_size": 100_000, "k": 4, "decoder_seed": decoder_seed},
         "seed": seed,
+        **({} if total_steps is None else {"total_steps": total_steps}),
         # Saved unresolved by Hydra, and unresolvable outside a Hydra run: must not be read.
         "cache_dir": "${hydra:runtime.cwd}/.dyne_cache",
     }
@@ -409,6 +411,24 @@ def test_the_plot_script_exports_the_curves_it_plots(sweep):
     from_file = (csv_file.parent / "curves.md").read_text()
     assert "7 runs (code revision aa6f8c3)." in from_file
     assert from_file.replace(" (code revision aa6f8c3)", "") == from_dirs
+
+
+def test_a_sweep_in_progress_exports_and_plots_its_finished_runs_only(tmp_path, capsys):
+    done = write_run(tmp_path / "s", "reacher_vertical", "td3", 0, [-60.0, -20.0], total_steps=1000)
+    running = write_run(
+        tmp_path / "s", "reacher_vertical", "td3", 1, [-60.0, -30.0], total_steps=5000
+    )
+    unknown = write_run(tmp_path / "s", "reacher_vertical", "td3", 2, [-60.0, -25.0])
+    runs = {run.path: run for run in load_runs([tmp_path / "s"])}
+    assert runs[done].finished and not runs[running].finished and runs[unknown].finished
+    kept = {run.path for run in load_runs([tmp_path / "s"], finished_only=True)}
+    assert kept == {done, unknown}
+    csv_file = tmp_path / "curves.csv"
+    argv = [str(tmp_path / "s"), "--out", str(tmp_path / "out"), "--reps", "100"]
+    _plot_script().main([*argv, "--finished", "--export", str(csv_file), "--revision", "abc"])
+    assert f"left out, in progress: {running} (at 1000 of 5000)" in capsys.readouterr().out
+    assert sorted(run.seed for run in read_curves(csv_file)) == [0, 2]
+    assert "2 runs" in (tmp_path / "out" / "curves.md").read_text()
 
 
 def test_tables_say_how_many_random_steps_each_embedding_took():

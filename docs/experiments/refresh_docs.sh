@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# The committed curves, plots and tables from the runs under $RUNS, as far as they have got:
+# each group's per-run curves to docs/curves/<group>.csv (plot.py --export, with the code revision
+# the runs came from) and its plot to docs/<group>.png, then every marked table in docs/ from the
+# curves files (tables.py). Run it from the repository root in the project's venv; groups without
+# runs yet are skipped, runs in progress are left out (plot.py --finished names them).
+#   RUNS=$HOME/runs bash docs/experiments/refresh_docs.sh
+set -euo pipefail
+RUNS=${RUNS:?set RUNS, e.g. RUNS=$HOME/runs}
+export MUJOCO_GL=egl
+group() {  # name, revision, plot options (up to --), run dirs
+  local name=$1 revision=$2; shift 2
+  local options=()
+  while [ "$1" != "--" ]; do options+=("$1"); shift; done; shift
+  local dirs=()
+  for dir in "$@"; do [ -d "$dir" ] && dirs+=("$dir"); done
+  if [ ${#dirs[@]} -eq 0 ]; then echo "skip $name: no runs yet"; return; fi
+  python sota_scripts/plot.py "${dirs[@]}" --out docs --name "$name" "${options[@]}" --finished \
+    --export "docs/curves/$name.csv" --revision "$revision" | grep '^left out' || true
+  echo "$name: ${#dirs[@]} sweeps -> docs/curves/$name.csv, docs/$name.png"
+}
+V=$RUNS/null26
+group vertical_null_50k aa6f8c3 --steps 1000,9000,15000,24000,49000,50000 -- \
+  "$V/td3" "$V/dyne_td3" "$V/null" "$V/iso_paper" "$V/iso_acting" "$V/harmonic_acting" \
+  "$V/isoenc_paper" "$V/isoenc_acting"
+# These two only once their own runs exist (else they would plot the sweep's runs alone).
+if [ -d "$V/windows10000" ]; then
+  group vertical_interaction aa6f8c3 --interaction --baseline TD3 -- \
+    "$V/td3_150k" "$V/dyne_td3" "$V/windows10000" "$V/windows25000"
+fi
+if [ -d "$V/dyne_sac" ]; then
+  group vertical_sac_25k aa6f8c3 --until 25000 -- "$V/td3" "$V/dyne_td3" "$V/dyne_sac"
+fi
+G=$RUNS/gym28
+group halfcheetah_factors f8fa383 --baseline TD3 --steps 25000,50000,100000,150000,200000 \
+  --anchors docs/anchors/td3_tianshou2021.csv -- "$G"/halfcheetah_*
+group hopper_current f8fa383 --baseline TD3 --steps 50000,100000,200000,300000 \
+  --anchors docs/anchors/td3_tianshou2021.csv -- "$G/hopper_current"
+group hopper_paper_2018 f8fa383 --baseline TD3 --steps 50000,100000,200000,300000 \
+  --anchors docs/anchors/td3_fujimoto2018.csv -- "$G/hopper_paper_2018"
+python sota_scripts/tables.py
