@@ -5,7 +5,7 @@ learning curves and table (:mod:`dyne_torchrl.curves`, :mod:`dyne_torchrl.curve_
 rliable's aggregate statistics and performance profiles (:mod:`dyne_torchrl.aggregates`) and,
 where the runs hold null draws, their effects against the decoder-noise null
 (:mod:`dyne_torchrl.decoder_null`) and the verdicts on the seed's claims
-(:mod:`dyne_torchrl.verdicts`).
+(:mod:`dyne_torchrl.verdicts`); and the ν sweep's geometry (:mod:`dyne_torchrl.sweep_table`).
 
 A markdown file's generated tables sit between markers that say how to make them::
 
@@ -36,6 +36,7 @@ from dyne_torchrl.curves import learning_curves, plot_curves
 from dyne_torchrl.decoder_null import null_table
 from dyne_torchrl.runs import Run, load_runs, shifted, truncated
 from dyne_torchrl.scores import run_score
+from dyne_torchrl.sweep_table import read_sweep, sweep_table
 from dyne_torchrl.variants import ResultsError
 from dyne_torchrl.verdicts import verdict_table
 
@@ -169,6 +170,7 @@ TABLE_OPTIONS = {
     "statistics": (*_COMMON, "baseline", "reps", "seed", "include_untrained"),
     "null": (*_COMMON, "baseline", "reps", "seed", "include_untrained", "include_baseline"),
     "verdict": (*_COMMON, "claims", "baseline", "versus", "reps", "seed", "include_untrained"),
+    "sweep": ("source",),  # a ν sweep's CSV (sota_scripts/nu_sweep.py), not a curves file
 }
 
 OPENING = re.compile(r"<!-- table:([\w.-]+)")
@@ -189,8 +191,9 @@ def marker_options(name: str, text: str) -> dict[str, object]:
         raise ResultsError(f"table {name}: kind must be one of {', '.join(TABLE_OPTIONS)}.")
     unknown = sorted(set(words) - set(TABLE_OPTIONS[kind]))
     if unknown or "source" not in words:
+        others = ", ".join(TABLE_OPTIONS[kind][1:])
         raise ResultsError(
-            f"table {name}: a {kind} table takes source= and {', '.join(TABLE_OPTIONS[kind][1:])}"
+            f"table {name}: a {kind} table takes source= {'and ' + others if others else 'only'}"
             f"{'; not ' + ', '.join(unknown) if unknown else ''}."
         )
     if kind == "verdict" and "claims" not in words:
@@ -207,6 +210,9 @@ def marked_table(options: dict[str, object], base: Path) -> str:
     the table its kind makes of them."""
     options = dict(options)
     kind, sources = options.pop("kind"), str(options.pop("source")).split(",")
+    if kind == "sweep":
+        rows = [row for source in sources for row in read_sweep(base / source)]
+        return f"From {', '.join(sources)}. " + sweep_table(rows)
     runs = load_runs([base / source for source in sources])
     if (env := options.pop("env", None)) is not None:
         runs = [run for run in runs if run.env == env]
