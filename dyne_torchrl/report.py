@@ -5,7 +5,8 @@ learning curves and table (:mod:`dyne_torchrl.curves`, :mod:`dyne_torchrl.curve_
 rliable's aggregate statistics and performance profiles (:mod:`dyne_torchrl.aggregates`) and,
 where the runs hold null draws, their effects against the decoder-noise null
 (:mod:`dyne_torchrl.decoder_null`) and the verdicts on the seed's claims
-(:mod:`dyne_torchrl.verdicts`); and the ν sweep's geometry (:mod:`dyne_torchrl.sweep_table`).
+(:mod:`dyne_torchrl.verdicts`); the ν sweep's geometry (:mod:`dyne_torchrl.sweep_table`) and
+the geometry of the decoders runs acted through (:mod:`dyne_torchrl.run_geometry`).
 
 A markdown file's generated tables sit between markers that say how to make them::
 
@@ -34,6 +35,7 @@ from dyne_torchrl.checkpoint import atomic_file
 from dyne_torchrl.curve_table import DEFAULT_STEPS, markdown_table
 from dyne_torchrl.curves import learning_curves, plot_curves
 from dyne_torchrl.decoder_null import null_table
+from dyne_torchrl.run_geometry import DEFAULT_FIGURES, geometry_table, read_geometry
 from dyne_torchrl.runs import Run, load_runs, shifted, truncated
 from dyne_torchrl.scores import run_score
 from dyne_torchrl.sweep_table import read_sweep, sweep_table
@@ -162,6 +164,7 @@ OPTION_TYPES: dict[str, Callable[[str], object]] = {
     "include_baseline": _flag,
     "claims": str,
     "versus": str,
+    "figures": lambda text: text.split(","),
 }
 _COMMON = ("source", "env", "since", "until")
 #: The options each kind of marked table takes (``source`` is required).
@@ -171,6 +174,7 @@ TABLE_OPTIONS = {
     "null": (*_COMMON, "baseline", "reps", "seed", "include_untrained", "include_baseline"),
     "verdict": (*_COMMON, "claims", "baseline", "versus", "reps", "seed", "include_untrained"),
     "sweep": ("source",),  # a ν sweep's CSV (sota_scripts/nu_sweep.py), not a curves file
+    "geometry": ("source", "env", "figures"),  # a geometry file (plot.py --geometry)
 }
 
 OPENING = re.compile(r"<!-- table:([\w.-]+)")
@@ -213,6 +217,13 @@ def marked_table(options: dict[str, object], base: Path) -> str:
     if kind == "sweep":
         rows = [row for source in sources for row in read_sweep(base / source)]
         return f"From {', '.join(sources)}. " + sweep_table(rows)
+    if kind == "geometry":
+        rows = [row for source in sources for row in read_geometry(base / source)]
+        if (env := options.pop("env", None)) is not None:
+            rows = [row for row in rows if row["env"] == env]
+        return f"From {', '.join(sources)}: {len(rows)} decoders. " + geometry_table(
+            rows, options.get("figures", DEFAULT_FIGURES)
+        )
     runs = load_runs([base / source for source in sources])
     if (env := options.pop("env", None)) is not None:
         runs = [run for run in runs if run.env == env]

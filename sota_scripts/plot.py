@@ -25,8 +25,10 @@ task, e.g. ``docs/anchors/td3_fujimoto2018.csv`` (TD3's own HalfCheetah and Hopp
 format: :mod:`dyne_torchrl.anchors`). ``--export FILE`` also writes the runs' curves to a curves
 file (one row per run and evaluation step), the source of the tables in ``docs/``
 (``sota_scripts/tables.py``); a run directory does not record its code revision: ``--revision``
-names it. ``--finished`` leaves out (and names) the runs short of their ``total_steps``, so that
-a sweep in progress exports and plots its finished runs only.
+names it. ``--geometry FILE`` writes the geometry of the decoder each DynE run used (from the
+artifact its log names: :mod:`dyne_torchrl.run_geometry`). ``--finished`` leaves out (and
+names) the runs short of their ``total_steps``, so that a sweep in progress exports and plots
+its finished runs only.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ from pathlib import Path
 from dyne_torchrl.anchors import AnchorError, read_anchors
 from dyne_torchrl.curve_table import DEFAULT_STEPS
 from dyne_torchrl.report import summarize
+from dyne_torchrl.run_geometry import write_geometry
 from dyne_torchrl.runs import load_runs, write_curves
 from dyne_torchrl.variants import ResultsError
 
@@ -103,6 +106,11 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--export", type=Path, help="also write the runs' curves to this CSV")
     parser.add_argument(
+        "--geometry",
+        type=Path,
+        help="also write the geometry of the decoder each DynE run used to this CSV",
+    )
+    parser.add_argument(
         "--finished",
         action="store_true",
         help="leave out runs short of their total_steps (a sweep in progress), naming them",
@@ -125,6 +133,9 @@ def main(argv: list[str] | None = None) -> None:
             exported = write_curves(
                 load_runs(args.sweep_dirs, args.finished), args.export, args.revision
             )
+        if args.geometry is not None:
+            runs = load_runs(args.sweep_dirs, args.finished)
+            print(f"Wrote {write_geometry(runs, args.geometry, args.revision)}")
         png, table = summarize(
             args.sweep_dirs,
             out,

@@ -29,7 +29,7 @@ LAYERS = [
     {"builders"},  # the assembly the agents share (embedding, envs, collector, logger)
     # documents from finished runs: published curves, variant names, runs and curves files,
     # learning curves and their table, scores, rliable aggregates, the decoder-noise null, the
-    # verdicts on the seed's claims, the ν sweep's table, report
+    # verdicts on the seed's claims, the ν sweep's table, the runs' decoder geometry, report
     {
         "anchors",
         "variants",
@@ -41,6 +41,7 @@ LAYERS = [
         "decoder_null",
         "verdicts",
         "sweep_table",
+        "run_geometry",
         "report",
         "study",
         "study_plot",

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # The committed curves, plots and tables from the runs under $RUNS, as far as they have got:
 # each group's per-run curves to docs/curves/<group>.csv (plot.py --export, with the code revision
-# the runs came from) and its plot to docs/<group>.png, then every marked table in docs/ from the
+# the runs came from), the geometry of each DynE run's decoder to docs/curves/<group>_geometry.csv
+# (--geometry; the artifacts the runs' logs name must be in the cache) and its plot to
+# docs/<group>.png, then every marked table in docs/ from the
 # curves files (tables.py). Run it from the repository root in the project's venv; groups without
 # runs yet are skipped, runs in progress are left out (plot.py --finished names them).
 #   RUNS=$HOME/runs bash docs/experiments/refresh_docs.sh
@@ -16,8 +18,9 @@ group() {  # name, revision, plot options (up to --), run dirs
   for dir in "$@"; do [ -d "$dir" ] && dirs+=("$dir"); done
   if [ ${#dirs[@]} -eq 0 ]; then echo "skip $name: no runs yet"; return; fi
   python sota_scripts/plot.py "${dirs[@]}" --out docs --name "$name" "${options[@]}" --finished \
-    --export "docs/curves/$name.csv" --revision "$revision" | grep '^left out' || true
-  echo "$name: ${#dirs[@]} sweeps -> docs/curves/$name.csv, docs/$name.png"
+    --export "docs/curves/$name.csv" --geometry "docs/curves/${name}_geometry.csv" \
+    --revision "$revision" | grep '^left out' || true
+  echo "$name: ${#dirs[@]} sweeps -> docs/curves/$name{,_geometry}.csv, docs/$name.png"
 }
 V=$RUNS/null26
 group vertical_null_50k aa6f8c3 --steps 1000,9000,15000,24000,49000,50000 -- \

@@ -1,0 +1,194 @@
+"""The geometry of the decoder each run acted through, kept beside its curves in docs/.
+
+A DynE run logs the decoder artifact it used ("Reusing decoder PATH" or "Building decoder PATH",
+:mod:`dyne_torchrl.cache`), and that artifact records the decoder's geometry (``geometry.json``,
+:mod:`dyne_torchrl.embedding.diagnostics`: eq. 11-13's distortions and the pullback's condition
+numbers on the data's latents and on the latent box, the latent error, and for a regularized
+decoder how far it moved from the seed's ν = 0 one). The cache lives outside the repository, so
+``plot.py --geometry FILE`` copies those figures into a committed geometry file (one row per run)
+and marked ``kind=geometry`` tables (:mod:`dyne_torchrl.report`) show them per variant beside its
+curves: what each variant's regularizer did to the map it learnt through. The artifact's files
+are checked against its manifest's checksums before its figures are read.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import re
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from dyne_torchrl.cache import MANIFEST, ArtifactError, verify_checksums
+from dyne_torchrl.checkpoint import atomic_file
+from dyne_torchrl.embedding.artifact import GEOMETRY
+from dyne_torchrl.runs import Run, run_label
+from dyne_torchrl.variants import ResultsError, env_title, variant_sort_key
+
+#: The decoder figures a geometry file keeps (a decoder's ``geometry.json`` keys).
+FIGURES = (
+    "data/iso",
+    "data/log",
+    "data/harmonic",
+    "data/cond_median",
+    "box/iso",
+    "box/cond_median",
+    "latent_error",
+    "action_norm",
+    "delta_action_mean",
+    "delta_action_max",
+)
+#: A geometry file's columns: the run, its decoder artifact, then :data:`FIGURES`.
+COLUMNS = ("env", "variant", "seed", "decoder_seed", "revision", "artifact", *FIGURES)
+#: Headings of the figures in a table.
+HEADINGS = {
+    "data/iso": "iso distortion, data (eq. 11)",
+    "data/log": "iso-log, data (eq. 12)",
+    "data/harmonic": "Tr M, data (eq. 13; 2 = isometry)",
+    "data/cond_median": "cond. median, data",
+    "box/iso": "iso distortion, box",
+    "box/cond_median": "cond. median, box",
+    "latent_error": "latent error",
+    "action_norm": "action norm",
+    "delta_action_mean": "mean \\|Δa\\| vs ν = 0",
+    "delta_action_max": "max \\|Δa\\| vs ν = 0",
+}
+#: The figures a table shows unless told otherwise.
+DEFAULT_FIGURES = (
+    "data/iso",
+    "data/cond_median",
+    "box/iso",
+    "box/cond_median",
+    "data/harmonic",
+    "delta_action_mean",
+)
+_DECODER_LINE = re.compile(r"\] - (?:Reusing|Building) decoder (\S+)\s*$")
+
+
+def decoder_artifact(run: Run) -> Path | None:
+    """The decoder artifact the run last logged using, or None for a run that logged none (a
+    raw-action agent)."""
+    found = None
+    for log in sorted(Path(run.path).glob("*.log")):
+        for line in log.read_text(errors="replace").splitlines():
+            if match := _DECODER_LINE.search(line):
+                found = Path(match[1])
+    return found
+
+
+def decoder_figures(artifact: Path) -> dict[str, float]:
+    """The decoder's recorded geometry, after its files are checked against its manifest."""
+    try:
+        manifest = json.loads((artifact / MANIFEST).read_text())
+        verify_checksums(artifact, manifest)
+        geometry = json.loads((artifact / GEOMETRY).read_text())
+    except (OSError, ValueError, ArtifactError) as err:
+        raise ResultsError(
+            f"Cannot read the geometry of the decoder artifact {artifact} ({err}); point "
+            "DYNE_CACHE's runs at the cache they were trained in, or leave --geometry out."
+        ) from err
+    return {name: float(geometry.get(name, math.nan)) for name in FIGURES}
+
+
+def write_geometry(runs: Sequence[Run], path: str | os.PathLike, revision: str = "") -> Path:
+    """The decoder geometry of every DynE run among ``runs`` as a geometry file (atomically);
+    a DynE run that logged no decoder (e.g. read from a curves file) is a :class:`ResultsError`
+    before anything is written."""
+    if missing := missing_geometry(runs):
+        raise ResultsError(
+            f"No decoder artifact in the log of {', '.join(missing)}: --geometry reads the runs' "
+            "directories (their <script>.log), not a curves file."
+        )
+    rows = []
+    for run in sorted(runs, key=_row_order):
+        if (artifact := decoder_artifact(run)) is None:
+            continue
+        figures = decoder_figures(artifact)
+        draw = "" if run.decoder_seed is None else run.decoder_seed
+        rows.append(
+            [run.env, run.variant, run.seed, draw, run.revision or revision, artifact.name]
+            + [figures[name] for name in FIGURES]
+        )
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_file(path, ".tmp.csv") as tmp, open(tmp, "w", newline="") as handle:
+        writer = csv.writer(handle, lineterminator="\n")
+        writer.writerow(COLUMNS)
+        writer.writerows(rows)
+    return path
+
+
+def _row_order(run: Run) -> tuple:
+    draw = -1 if run.decoder_seed is None else run.decoder_seed
+    return variant_sort_key(run.variant), run.seed, draw
+
+
+def read_geometry(path: str | os.PathLike) -> list[dict[str, object]]:
+    """The rows of a geometry file, figures as floats (NaN where empty)."""
+    path = Path(path)
+    try:
+        with open(path, newline="") as handle:
+            reader = csv.DictReader(handle)
+            if tuple(reader.fieldnames or ()) != COLUMNS:
+                raise ResultsError(
+                    f"{path} is not a geometry file (columns {reader.fieldnames}, expected "
+                    f"{list(COLUMNS)}); write it with plot.py --geometry."
+                )
+            rows = list(reader)
+    except OSError as err:
+        raise ResultsError(f"Cannot read the geometry file {path} ({err}).") from err
+    try:
+        return [
+            {
+                **row,
+                "seed": int(row["seed"]),
+                **{name: float(row[name]) if row[name] else math.nan for name in FIGURES},
+            }
+            for row in rows
+        ]
+    except ValueError as err:
+        raise ResultsError(f"{path} has a value that is not a number ({err}).") from err
+
+
+def _cell(values: np.ndarray) -> str:
+    values = values[~np.isnan(values)]
+    if not len(values):
+        return "-"
+    mean = f"{values.mean():.3g}"
+    return mean if len(values) == 1 else f"{mean} [{values.min():.3g}, {values.max():.3g}]"
+
+
+def geometry_table(
+    rows: Sequence[dict[str, object]], figures: Sequence[str] = DEFAULT_FIGURES
+) -> str:
+    """Per environment, one row per variant: each figure's mean over its decoders [min, max]."""
+    unknown = sorted(set(figures) - set(FIGURES))
+    if unknown:
+        raise ResultsError(f"Unknown geometry figures {unknown}; choose from {list(FIGURES)}.")
+    lines = [
+        "The decoder each variant's runs acted through (its artifact's geometry.json): mean over "
+        "the runs' decoders [min, max]; data = the encoder's latents of the dataset, box = "
+        "uniform over the latent box the actor acts in; |Δa| = mean or max |d(w) - d_0(w)| over "
+        "the box against the same seed's ν = 0 decoder, actions in [-1, 1]."
+    ]
+    for env in dict.fromkeys(str(row["env"]) for row in rows):
+        mine = [row for row in rows if row["env"] == env]
+        variants = sorted(dict.fromkeys(str(row["variant"]) for row in mine), key=variant_sort_key)
+        head = ["variant", "decoders", *(HEADINGS[name] for name in figures)]
+        lines += ["", f"### {env_title(env)}", "", "| " + " | ".join(head) + " |"]
+        lines.append("|" + "---|" * len(head))
+        for variant in variants:
+            runs = [row for row in mine if row["variant"] == variant]
+            cells = [variant, str(len(runs))]
+            cells += [_cell(np.array([row[name] for row in runs], dtype=float)) for name in figures]
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def missing_geometry(runs: Sequence[Run]) -> list[str]:
+    """The DynE runs (an embedding) that logged no decoder artifact, by label."""
+    return [run_label(r) for r in runs if r.embedding_steps and decoder_artifact(r) is None]

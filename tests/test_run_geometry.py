@@ -1,0 +1,93 @@
+"""The decoder geometry of runs (``dyne_torchrl.run_geometry``): read from the artifacts their logs
+name, checked, kept as a geometry file and tabulated per variant."""
+
+import json
+import math
+
+import pytest
+from test_results import write_run
+
+from dyne_torchrl.cache import MANIFEST, file_checksums
+from dyne_torchrl.report import regenerate
+from dyne_torchrl.run_geometry import (
+    FIGURES,
+    decoder_artifact,
+    geometry_table,
+    read_geometry,
+    write_geometry,
+)
+from dyne_torchrl.runs import find_runs
+from dyne_torchrl.variants import ResultsError
+
+
+def artifact(cache, name, iso):
+    """A decoder artifact with a manifest of checksums and a geometry.json."""
+    path = cache / name
+    path.mkdir(parents=True)
+    figures = dict.fromkeys(FIGURES, 1.0) | {"data/iso": iso}
+    figures.pop("delta_action_mean")  # a ν = 0 decoder records no move
+    (path / "geometry.json").write_text(json.dumps(figures))
+    (path / MANIFEST).write_text(json.dumps({"files": file_checksums(path)}))
+    return path
+
+
+def log_decoder(run_dir, *paths):
+    lines = [f"[2026-12-17 02:09:32,851][dyne_torchrl.cache][INFO] - Building decoder {p}"
+             for p in paths]  # fmt: skip
+    (run_dir / "dyne_td3.log").write_text("\n".join(["[x][y][INFO] - Resumed", *lines]) + "\n")
+
+
+@pytest.fixture
+def geometry_sweep(tmp_path):
+    cache, sweep = tmp_path / "cache", tmp_path / "sweep"
+    for seed, iso in ((0, 0.4), (1, 0.6)):
+        run = write_run(sweep, "reacher_vertical", "dyne_td3", seed, [-50.0, -12.0])
+        stale = artifact(cache, f"decoder-old{seed}", 9.0)
+        log_decoder(run, stale, artifact(cache, f"decoder-{seed}", iso))  # the last one counts
+    write_run(sweep, "reacher_vertical", "td3", 0, [-90.0, -20.0])  # no decoder: no row
+    return tmp_path, find_runs([sweep])
+
+
+def test_a_run_names_the_last_decoder_its_log_names(geometry_sweep):
+    root, runs = geometry_sweep
+    by_variant = {(r.variant, r.seed): r for r in runs}
+    assert decoder_artifact(by_variant["DynE-TD3", 1]) == root / "cache" / "decoder-1"
+    assert decoder_artifact(by_variant["TD3", 0]) is None
+
+
+def test_the_geometry_file_holds_each_dyne_run_and_reads_back(geometry_sweep):
+    root, runs = geometry_sweep
+    path = write_geometry(runs, root / "docs" / "geo.csv", revision="aa6f8c3")
+    rows = read_geometry(path)
+    assert [(r["variant"], r["seed"], r["artifact"], r["data/iso"]) for r in rows] == [
+        ("DynE-TD3", 0, "decoder-0", 0.4),
+        ("DynE-TD3", 1, "decoder-1", 0.6),
+    ]
+    assert all(r["revision"] == "aa6f8c3" and math.isnan(r["delta_action_mean"]) for r in rows)
+    table = geometry_table(rows, ["data/iso", "delta_action_mean"])
+    assert "| DynE-TD3 | 2 | 0.5 [0.4, 0.6] | - |" in table
+    with pytest.raises(ResultsError, match="Unknown geometry figures"):
+        geometry_table(rows, ["data/isometry"])
+    marked = "<!-- table:g kind=geometry source=geo.csv figures=data/iso -->\n<!-- /table:g -->\n"
+    new = regenerate(marked, path.parent)
+    assert "From geo.csv: 2 decoders." in new and "| DynE-TD3 | 2 | 0.5 [0.4, 0.6] |" in new
+
+
+def test_a_changed_artifact_or_a_run_without_its_log_is_named(geometry_sweep):
+    root, runs = geometry_sweep
+    (root / "cache" / "decoder-1" / "geometry.json").write_text('{"data/iso": 0.0}')
+    with pytest.raises(ResultsError, match=r"decoder-1 .*does not match its recorded SHA-256"):
+        write_geometry(runs, root / "geo.csv")
+    for log in (root / "sweep").rglob("dyne_td3.log"):
+        log.unlink()
+    with pytest.raises(ResultsError, match="No decoder artifact in the log of DynE-TD3 seed 0"):
+        write_geometry(runs, root / "geo.csv")
+    assert not (root / "geo.csv").exists()
+
+
+def test_a_file_that_is_not_a_geometry_file_is_named(tmp_path):
+    (tmp_path / "curves.csv").write_text("env,variant,seed\n")
+    with pytest.raises(ResultsError, match="is not a geometry file"):
+        read_geometry(tmp_path / "curves.csv")
+    with pytest.raises(ResultsError, match="Cannot read the geometry file"):
+        read_geometry(tmp_path / "missing.csv")
