@@ -26,7 +26,7 @@ import numpy as np
 from dyne_torchrl.cache import MANIFEST, ArtifactError, verify_checksums
 from dyne_torchrl.checkpoint import atomic_file
 from dyne_torchrl.embedding.artifact import GEOMETRY
-from dyne_torchrl.runs import Run, run_label
+from dyne_torchrl.runs import Run, file_order, run_label
 from dyne_torchrl.variants import ResultsError, env_title, variant_sort_key
 
 #: The decoder figures a geometry file keeps (a decoder's ``geometry.json`` keys).
@@ -104,7 +104,7 @@ def write_geometry(runs: Sequence[Run], path: str | os.PathLike, revision: str =
             "directories (their <script>.log), not a curves file."
         )
     rows = []
-    for run in sorted(runs, key=_row_order):
+    for run in sorted(runs, key=file_order):
         if (artifact := decoder_artifact(run)) is None:
             continue
         figures = decoder_figures(artifact)
@@ -120,11 +120,6 @@ def write_geometry(runs: Sequence[Run], path: str | os.PathLike, revision: str =
         writer.writerow(COLUMNS)
         writer.writerows(rows)
     return path
-
-
-def _row_order(run: Run) -> tuple:
-    draw = -1 if run.decoder_seed is None else run.decoder_seed
-    return variant_sort_key(run.variant), run.seed, draw
 
 
 def read_geometry(path: str | os.PathLike) -> list[dict[str, object]]:

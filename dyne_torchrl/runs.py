@@ -209,7 +209,7 @@ def write_curves(runs: Sequence[Run], path: str | os.PathLike, revision: str = "
     with atomic_file(path, ".tmp.csv") as tmp, open(tmp, "w", newline="") as handle:
         writer = csv.writer(handle, lineterminator="\n")
         writer.writerow(CURVE_COLUMNS)
-        for run in sorted(runs, key=_file_order):
+        for run in sorted(runs, key=file_order):
             fixed = [
                 run.env,
                 run.variant,
@@ -226,7 +226,8 @@ def write_curves(runs: Sequence[Run], path: str | os.PathLike, revision: str = "
     return path
 
 
-def _file_order(run: Run) -> tuple:
+def file_order(run: Run) -> tuple:
+    """The order of runs in a curves or geometry file: env, variant, seed, decoder seed."""
     draw = -1 if run.decoder_seed is None else run.decoder_seed
     return (env_order(run.env), variant_sort_key(run.variant), run.seed, draw)
 
