@@ -9,7 +9,14 @@ begins), unfinished trials listed with their status; writes ``<out>.csv`` (one r
 and ``<out>.png`` (score by trial with the running best, and against ν_d and ν_e) and prints the
 top trials by score as a markdown table, then the best configuration overall and the best of each
 kind as overrides for ``dyne_td3.py``. A run directory does not record its code revision:
-``--revision`` names it in the CSV. Bad input exits with status 2.
+``--revision`` names it in the CSV. ``--jobs FILE --runs-dir DIR`` also writes the reruns of the
+best of each kind (the best overall among them; none for ``iso=none``, DynE-TD3 itself) on the
+reported seeds as a job file for ``docs/experiments/lanes.sh``, one run a line in
+``DIR/tuned_<kind>/seed<s>``, with ``--job-args`` (the sweep's budget) after the trial's
+settings. Bad input exits with status 2.
+
+    python sota_scripts/study.py $RUNS/null26/study --out docs/study/nu_study --revision f8fa383 \
+        --jobs $RUNS/null26/tuned.jobs --runs-dir $RUNS/null26
 """
 
 from __future__ import annotations
@@ -31,6 +38,20 @@ from dyne_torchrl.variants import ResultsError
 #: The seeds of the reported runs (issue 26: 10 seeds, none a trial used): a configuration tuned
 #: on the tuning seed is rerun on these, beside DynE-TD3 and its null draws on the same seeds.
 REPORTED_SEEDS = "0,1,2,3,4,5,6,7,8,9"
+#: The reruns' budget and task: the sweep's (issue 26: ReacherVertical from states, 50k steps).
+JOB_ARGS = "env=reacher_vertical obs=state agent=dyne_td3 total_steps=50000"
+
+
+def rerun_jobs(best: dict, runs_dir: Path, job_args: str = JOB_ARGS) -> list[str]:
+    """The job lines (``lanes.sh``: script, run dir, overrides) that rerun the best trial of
+    each regularized kind on every reported seed."""
+    return [
+        f"dyne_td3 {runs_dir / f'tuned_{kind}' / f'seed{seed}'} {job_args} "
+        f"{trial.overrides()} seed={seed}"
+        for kind, trial in best.items()
+        if kind != "none"
+        for seed in REPORTED_SEEDS.split(",")
+    ]
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -43,7 +64,16 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--top", type=int, default=10, help="rows of the table (%(default)s)")
     parser.add_argument("--revision", default="", help="the code revision of the trials")
+    parser.add_argument("--jobs", type=Path, help="write the best's reruns as a lanes.sh job file")
+    parser.add_argument("--runs-dir", type=Path, help="where the reruns go (with --jobs)")
+    parser.add_argument(
+        "--job-args",
+        default=JOB_ARGS,
+        help="overrides of every rerun after the trial's (default: %(default)s)",
+    )
     args = parser.parse_args(argv)
+    if (args.jobs is None) != (args.runs_dir is None):
+        parser.error("--jobs and --runs-dir go together")
     out = args.out or args.sweep_dir / "nu_study"
     try:
         trials = read_study(args.sweep_dir, args.revision)
@@ -72,6 +102,11 @@ def main(argv: list[str] | None = None) -> None:
         f"seed={REPORTED_SEEDS}"
     )
     print(f"\nWrote {csv_file} and {png}")
+    if args.jobs is not None:
+        lines = rerun_jobs(best_by_kind(trials), args.runs_dir, args.job_args)
+        args.jobs.parent.mkdir(parents=True, exist_ok=True)
+        args.jobs.write_text("".join(f"{line}\n" for line in lines))
+        print(f"Wrote {len(lines)} reruns to {args.jobs}")
 
 
 if __name__ == "__main__":

@@ -153,6 +153,26 @@ def test_the_script_prints_the_best_as_overrides(tmp_path, capsys):
     assert (tmp_path / "out" / "nu_study.csv").is_file()
 
 
+def test_the_script_writes_the_reruns_of_the_best_of_each_kind(tmp_path, capsys):
+    write_trial(tmp_path, 0, [(0, -9.0), (100, -4.0), (200, -3.0), (300, -2.0)], nu_d=0.0123)
+    write_trial(tmp_path, 1, [(0, -9.0), (100, -8.0), (200, -7.0), (300, -6.0)], kind="iso")
+    write_trial(tmp_path, 2, [(0, -9.0), (100, -5.0), (200, -5.0), (300, -5.0)], kind=None)
+    jobs = tmp_path / "tuned.jobs"
+    argv = [str(tmp_path), "--out", str(tmp_path / "out" / "nu_study"), "--jobs", str(jobs)]
+    with pytest.raises(SystemExit):  # --runs-dir missing
+        study_script().main(argv)
+    study_script().main([*argv, "--runs-dir", "/runs"])
+    lines = jobs.read_text().splitlines()
+    assert "Wrote 20 reruns" in capsys.readouterr().out  # 2 kinds (not none) x 10 seeds
+    assert lines[0] == (
+        "dyne_td3 /runs/tuned_iso/seed0 env=reacher_vertical obs=state agent=dyne_td3 "
+        "total_steps=50000 iso=iso iso.target=both iso.decoder_coeff=0.001 "
+        "iso.encoder_coeff=0.01 seed=0"
+    )
+    assert lines[19].startswith("dyne_td3 /runs/tuned_log/seed9 ")
+    assert "iso=log iso.target=both iso.decoder_coeff=0.0123" in lines[19]
+
+
 @pytest.mark.parametrize(
     ("make", "message"),
     [
