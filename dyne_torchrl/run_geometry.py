@@ -9,6 +9,11 @@ decoder how far it moved from the seed's ν = 0 one). The cache lives outside th
 and marked ``kind=geometry`` tables (:mod:`dyne_torchrl.report`) show them per variant beside its
 curves: what each variant's regularizer did to the map it learnt through. The artifact's files
 are checked against its manifest's checksums before its figures are read.
+
+A null draw (``embedding.decoder_seed`` at ν = 0) records no move; its |Δa| is measured here,
+against its seed's own DynE-TD3 decoder on the same box sample
+(:func:`~dyne_torchrl.embedding.diagnostics.box_sample`): how far redrawing the decoder alone
+moves the map, the yardstick for a regularized decoder's |Δa|.
 """
 
 from __future__ import annotations
@@ -94,20 +99,69 @@ def decoder_figures(artifact: Path) -> dict[str, float]:
     return {name: float(geometry.get(name, math.nan)) for name in FIGURES}
 
 
-def write_geometry(runs: Sequence[Run], path: str | os.PathLike, revision: str = "") -> Path:
-    """The decoder geometry of every DynE run among ``runs`` as a geometry file (atomically);
-    a DynE run that logged no decoder (e.g. read from a curves file) is a :class:`ResultsError`
-    before anything is written."""
+def _load_decoder(artifact: Path):
+    """The decoder of a (checked) artifact, on the CPU, from its settings and state dict."""
+    # Imported here: the tables read geometry files and need no torch.
+    from omegaconf import OmegaConf
+
+    from dyne_torchrl.embedding.artifact import load_state
+    from dyne_torchrl.modules.action_embedding import ActionDecoder
+
+    manifest = json.loads((artifact / MANIFEST).read_text())
+    settings = OmegaConf.load(artifact / "config.yaml")
+    info = manifest["info"]
+    decoder = ActionDecoder(
+        info["action_dim"],
+        int(settings.k),
+        info["embed_dim"],
+        hidden=int(settings.hidden),
+        layers=int(settings.dec_layers),
+    )
+    load_state(decoder, artifact / "decoder.pt", "cpu")
+    return decoder
+
+
+def redraw_delta(artifact: Path, reference: Path) -> tuple[float, float]:
+    """Mean and max ``|d(w) - d_0(w)|`` over the reference decoder's box sample: how far the
+    decoder of ``artifact`` is from ``reference``'s (both checked against their manifests)."""
+    import torch
+
+    from dyne_torchrl.embedding.diagnostics import box_sample
+
+    decoder, base = _load_decoder(artifact), _load_decoder(reference)
+    with torch.no_grad():
+        box = box_sample(base.embed_dim, base.max_embedding, torch.device("cpu"))
+        delta = (decoder.module(box) - base.module(box)).abs()
+    return float(delta.mean()), float(delta.max())
+
+
+def write_geometry(
+    runs: Sequence[Run], path: str | os.PathLike, revision: str = "", baseline: str = "DynE-TD3"
+) -> Path:
+    """The decoder geometry of every DynE run among ``runs`` as a geometry file (atomically),
+    a null draw's |Δa| against its seed's ``baseline`` decoder; a DynE run that logged no
+    decoder (e.g. read from a curves file) is a :class:`ResultsError` before anything is
+    written."""
     if missing := missing_geometry(runs):
         raise ResultsError(
             f"No decoder artifact in the log of {', '.join(missing)}: --geometry reads the runs' "
             "directories (their <script>.log), not a curves file."
         )
+    own = {  # each seed's own ν = 0 decoder, the reference of its null draws
+        (run.env, run.seed): decoder_artifact(run)
+        for run in runs
+        if run.variant == baseline and run.decoder_seed is None
+    }
     rows = []
     for run in sorted(runs, key=file_order):
         if (artifact := decoder_artifact(run)) is None:
             continue
         figures = decoder_figures(artifact)
+        reference = own.get((run.env, run.seed))
+        if run.decoder_seed is not None and math.isnan(figures["delta_action_mean"]) and reference:
+            figures["delta_action_mean"], figures["delta_action_max"] = redraw_delta(
+                artifact, reference
+            )
         draw = "" if run.decoder_seed is None else run.decoder_seed
         rows.append(
             [run.env, run.variant, run.seed, draw, run.revision or revision, artifact.name]
@@ -168,7 +222,8 @@ def geometry_table(
         "The decoder each variant's runs acted through (its artifact's geometry.json): mean over "
         "the runs' decoders [min, max]; data = the encoder's latents of the dataset, box = "
         "uniform over the latent box the actor acts in; |Δa| = mean or max |d(w) - d_0(w)| over "
-        "the box against the same seed's ν = 0 decoder, actions in [-1, 1]."
+        "the box against the same seed's ν = 0 decoder (a null draw: against its seed's own "
+        "DynE-TD3 decoder), actions in [-1, 1]."
     ]
     for env in dict.fromkeys(str(row["env"]) for row in rows):
         mine = [row for row in rows if row["env"] == env]

@@ -91,3 +91,45 @@ def test_a_file_that_is_not_a_geometry_file_is_named(tmp_path):
         read_geometry(tmp_path / "curves.csv")
     with pytest.raises(ResultsError, match="Cannot read the geometry file"):
         read_geometry(tmp_path / "missing.csv")
+
+
+def decoder_artifact_with_weights(cache, name, seed):
+    """A decoder artifact as the cache holds one: settings, state dict, geometry, manifest."""
+    import torch
+    from omegaconf import OmegaConf
+
+    from dyne_torchrl.modules.action_embedding import ActionDecoder
+
+    torch.manual_seed(seed)
+    decoder = ActionDecoder(2, 4, hidden=16)
+    decoder.set_latent_stats(torch.zeros(2), torch.ones(2), 1.5)
+    path = cache / name
+    path.mkdir(parents=True)
+    torch.save(decoder.state_dict(), path / "decoder.pt")
+    OmegaConf.save(OmegaConf.create({"k": 4, "hidden": 16, "dec_layers": 1}), path / "config.yaml")
+    (path / "geometry.json").write_text(json.dumps(dict.fromkeys(FIGURES[:-2], 1.0)))
+    manifest = {"files": file_checksums(path), "info": {"action_dim": 2, "embed_dim": 2}}
+    (path / MANIFEST).write_text(json.dumps(manifest))
+    return path, decoder
+
+
+def test_a_null_draw_is_measured_against_its_seed_own_decoder(tmp_path):
+    import torch
+
+    from dyne_torchrl.embedding.diagnostics import box_sample
+
+    cache, sweep = tmp_path / "cache", tmp_path / "sweep"
+    own, own_decoder = decoder_artifact_with_weights(cache, "decoder-own", 0)
+    drawn, drawn_decoder = decoder_artifact_with_weights(cache, "decoder-drawn", 1)
+    log_decoder(write_run(sweep, "reacher_vertical", "dyne_td3", 0, [-50.0, -12.0]), own)
+    null_run = write_run(sweep, "reacher_vertical", "dyne_td3", 0, [-50.0, -12.5], decoder_seed=1)
+    log_decoder(null_run, drawn)
+    rows = read_geometry(write_geometry(find_runs([sweep]), tmp_path / "geo.csv"))
+    with torch.no_grad():
+        box = box_sample(2, torch.tensor(1.5), torch.device("cpu"))
+        delta = (drawn_decoder.module(box) - own_decoder.module(box)).abs()
+    by_draw = {row["decoder_seed"]: row for row in rows}
+    assert math.isnan(by_draw[""]["delta_action_mean"])  # the reference itself
+    assert by_draw["1"]["delta_action_mean"] == pytest.approx(float(delta.mean()))
+    assert by_draw["1"]["delta_action_max"] == pytest.approx(float(delta.max()))
+    assert by_draw["1"]["delta_action_mean"] > 0
