@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dyne_torchrl.anchors import PUBLISHED
 from dyne_torchrl.curve_table import few_seeds_caveat
 from dyne_torchrl.curves import bootstrap_ci
 from dyne_torchrl.runs import Run, run_label
@@ -181,12 +182,21 @@ def statistics_table(
         "episodes); step-0 return: the untrained actor's, mean with a percentile-bootstrap "
         "interval over seeds. " + few_seeds_caveat(counts, "each interval", "the estimate")
     ]
+    if any(run.revision == PUBLISHED for run in runs):
+        lines[0] += (
+            " Published runs (per-seed anchor files) are other code on another task version: "
+            "compared by IQM and P(X > Y), never paired."
+        )
     for env, scores in scores_of.items():
         finals = scores_by_variant(runs, env, score=final_return)
         estimates = interval_estimates(scores, seed, reps)
         final_estimates = interval_estimates(finals, seed, reps)
         improvement = probability_of_improvement(scores, baseline, seed, reps)
-        paired = paired_difference(scores, baseline, seed, reps)
+        # Published runs share no dataset or episodes with ours, or a seed number's meaning with
+        # another publication's: no pairs with them (P(X > Y) and the IQMs still compare).
+        published = {r.variant for r in runs if r.env == env and r.revision == PUBLISHED}
+        paired = {} if baseline in published else paired_difference(scores, baseline, seed, reps)
+        paired = {variant: d for variant, d in paired.items() if variant not in published}
         lines += ["", f"### {env_title(env)}", ""]
         _, left_out = complete_runs(runs, env)
         if left_out:

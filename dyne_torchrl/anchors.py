@@ -22,6 +22,10 @@ import numpy as np
 
 #: The columns an anchor file must have, in any order.
 ANCHOR_COLUMNS = ("env", "label", "step", "mean", "std", "seeds")
+#: The header of a per-seed anchor file: the published runs one by one.
+SEED_COLUMNS = ("env", "label", "step", "seed", "return")
+#: The revision a published run is tabulated under (it ran from no commit of ours).
+PUBLISHED = "published"
 
 
 class AnchorError(ValueError):
@@ -90,6 +94,46 @@ def read_anchors(path: str | os.PathLike) -> list[Anchor]:
             )
         anchors.append(Anchor(env, label, steps, mean, std, int(seeds[0])))
     return anchors
+
+
+def is_seed_file(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a per-seed anchor file (its header is :data:`SEED_COLUMNS`)."""
+    with open(path, newline="") as handle:
+        return tuple(next(csv.reader(handle), ())) == SEED_COLUMNS
+
+
+def read_seed_curves(
+    path: str | os.PathLike,
+) -> dict[tuple[str, str, int], tuple[np.ndarray, np.ndarray]]:
+    """A per-seed anchor file as ``{(env, label, seed): (steps, returns)}``, steps sorted: the
+    published runs, which :func:`dyne_torchrl.runs.load_runs` tabulates beside ours so that a
+    baseline can be tested against its anchor run by run, not only against a mean ± std."""
+    path = Path(path)
+    points: dict[tuple[str, str, int], list[tuple[int, float]]] = defaultdict(list)
+    try:
+        with path.open(newline="") as file:
+            reader = csv.DictReader(file)
+            if tuple(reader.fieldnames or ()) != SEED_COLUMNS:
+                raise AnchorError(
+                    f"{path} is not a per-seed anchor file ({','.join(SEED_COLUMNS)})."
+                )
+            for line, row in enumerate(reader, start=2):
+                try:
+                    key = (row["env"], row["label"], int(row["seed"]))
+                    points[key].append((int(row["step"]), float(row["return"])))
+                except (TypeError, ValueError) as err:
+                    raise AnchorError(f"{path}, line {line}: not a per-seed row ({err}).") from err
+    except OSError as err:
+        raise AnchorError(f"Cannot read the anchor file {path} ({err}).") from err
+    if not points:
+        raise AnchorError(f"{path} has a header but no rows.")
+    curves = {}
+    for key, found in points.items():
+        steps, returns = (np.array(column) for column in zip(*sorted(found), strict=True))
+        if (np.diff(steps) == 0).any():
+            raise AnchorError(f"{path}: {key[1]} seed {key[2]} on {key[0]} repeats a step.")
+        curves[key] = steps, returns
+    return curves
 
 
 def anchors_for(anchors: Iterable[Anchor], envs: Iterable[str]) -> list[Anchor]:

@@ -22,6 +22,7 @@ import numpy as np
 import yaml
 from omegaconf import OmegaConf
 
+from dyne_torchrl.anchors import PUBLISHED, AnchorError, is_seed_file, read_seed_curves
 from dyne_torchrl.checkpoint import EVAL_LOG, atomic_file, read_eval_log
 from dyne_torchrl.config import ConfigError
 from dyne_torchrl.config.naming import variant_name
@@ -285,12 +286,46 @@ def read_curves(path: str | os.PathLike) -> list[Run]:
     return counted_once(runs)
 
 
+def _is_seed_file(path: Path) -> bool:
+    try:
+        return is_seed_file(path)
+    except OSError as err:
+        raise ResultsError(f"Cannot read the curves file {path} ({err}).") from err
+
+
+def published_runs(path: str | os.PathLike) -> list[Run]:
+    """The runs of a per-seed anchor file (:func:`~dyne_torchrl.anchors.read_seed_curves`),
+    under the variant of its label and the revision ``published``; an unreadable file is a
+    :class:`ResultsError`."""
+    try:
+        curves = read_seed_curves(path)
+    except AnchorError as err:
+        raise ResultsError(str(err)) from err
+    return [
+        Run(
+            Path(path),
+            env,
+            label,
+            seed,
+            steps.astype(int),
+            returns.astype(float),
+            revision=PUBLISHED,
+        )
+        for (env, label, seed), (steps, returns) in curves.items()
+    ]
+
+
 def load_runs(sources: Iterable[str | os.PathLike], finished_only: bool = False) -> list[Run]:
-    """The runs of ``sources``: curves files (``.csv``) and sweep directories, each run once;
-    ``finished_only``: without the runs short of their ``total_steps`` (a sweep in progress)."""
+    """The runs of ``sources``: curves files (``.csv``), per-seed anchor files (published runs,
+    :func:`published_runs`) and sweep directories, each run once; ``finished_only``: without the
+    runs short of their ``total_steps`` (a sweep in progress)."""
     sources = [Path(source) for source in sources]
     files = [source for source in sources if source.suffix == ".csv"]
     dirs = [source for source in sources if source.suffix != ".csv"]
-    runs = [run for file in files for run in read_curves(file)]
+    runs = [
+        run
+        for file in files
+        for run in (published_runs(file) if _is_seed_file(file) else read_curves(file))
+    ]
     runs = counted_once(runs + (find_runs(dirs) if dirs or not files else []))
     return [run for run in runs if run.finished] if finished_only else runs

@@ -6,7 +6,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dyne_torchrl.anchors import AnchorError, anchors_for, read_anchors
+from dyne_torchrl.anchors import (
+    PUBLISHED,
+    AnchorError,
+    anchors_for,
+    read_anchors,
+    read_seed_curves,
+)
+from dyne_torchrl.report import marked_table
+from dyne_torchrl.runs import load_runs
 
 ANCHORS = Path(__file__).resolve().parents[1] / "docs" / "anchors"
 TD3_PAPER = ANCHORS / "td3_fujimoto2018.csv"
@@ -55,6 +63,44 @@ def test_the_tianshou_anchors_are_its_published_seeds():
     hopper = anchors["hopper"]
     assert [round(hopper.at(s)[1]) for s in (100_000, 200_000, 300_000)] == [597, 887, 1583]
     assert round(anchors["halfcheetah"].at(200_000)[1]) == 6721
+
+
+def test_the_td3_paper_seeds_make_its_published_means():
+    """The paper's 10 runs one by one (the learning_curves arrays of sfujim/TD3): their mean and
+    sample std are the anchor file's, which rounds them to 0.1."""
+    curves = read_seed_curves(ANCHORS / "td3_fujimoto2018_seeds.csv")
+    for anchor in read_anchors(TD3_PAPER):
+        seeds = [curves[anchor.env, anchor.label, s] for s in range(10)]
+        assert all(steps.tolist() == anchor.steps.tolist() for steps, _ in seeds)
+        returns = np.array([values for _, values in seeds])
+        np.testing.assert_allclose(returns.mean(0), anchor.mean, atol=0.051)
+        np.testing.assert_allclose(returns.std(0, ddof=1), anchor.std, atol=0.051)
+    # Hopper at 200k, the lowest seed that issue 28 quotes.
+    assert round(min(curves["hopper", "TD3 paper (v1)", s][1][40] for s in range(10))) == 903
+
+
+def test_published_runs_compare_with_ours_unpaired():
+    runs = load_runs([ANCHORS / "td3_fujimoto2018_seeds.csv"])
+    assert len(runs) == 20 and {r.revision for r in runs} == {PUBLISHED}
+    table = marked_table(
+        {"kind": "statistics", "source": "td3_tianshou2021_seeds.csv,td3_fujimoto2018_seeds.csv",
+         "env": "hopper", "until": 300_000, "baseline": "TD3 paper (v1)", "reps": 200},
+        ANCHORS,
+    )  # fmt: skip
+    row = next(line for line in table.splitlines() if line.startswith("| TD3 Tianshou (v3) |"))
+    assert row.split(" | ")[6] == "-"  # two publications' seed numbers pair nothing
+    assert "compared by IQM and P(X > Y), never paired" in table
+    assert "40 runs" not in table and "20 runs (code revision published)" in table
+
+
+def test_a_bad_per_seed_file_is_named(tmp_path):
+    path = tmp_path / "seeds.csv"
+    path.write_text("env,label,step,seed,return\nhopper,x,0,zero,1.0\n")
+    with pytest.raises(AnchorError, match="line 2: not a per-seed row"):
+        read_seed_curves(path)
+    path.write_text("env,label,step,seed,return\nhopper,x,0,0,1.0\nhopper,x,0,0,2.0\n")
+    with pytest.raises(AnchorError, match="repeats a step"):
+        read_seed_curves(path)
 
 
 @pytest.mark.parametrize(
