@@ -26,6 +26,9 @@ V=$RUNS/null26
 group vertical_null_50k aa6f8c3 --steps 1000,9000,15000,24000,49000,50000 -- \
   "$V/td3" "$V/dyne_td3" "$V/null" "$V/iso_paper" "$V/iso_acting" "$V/harmonic_acting" \
   "$V/isoenc_paper" "$V/isoenc_acting"
+# The same runs against all the env steps they used (the embedding's random steps first).
+python sota_scripts/plot.py docs/curves/vertical_null_50k.csv --interaction --out docs \
+  --name vertical_null_50k_interaction --steps 50000,400000,450000 > /dev/null
 # These two only once their own runs exist (else they would plot the sweep's runs alone).
 if [ -d "$V/windows10000" ]; then
   group vertical_interaction aa6f8c3 --interaction --baseline TD3 -- \
