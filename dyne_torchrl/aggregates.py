@@ -185,7 +185,9 @@ def statistics_table(
     if any(run.revision == PUBLISHED for run in runs):
         lines[0] += (
             " Published runs (per-seed anchor files) are other code on another task version: "
-            "compared by IQM and P(X > Y), never paired."
+            "compared by IQM and P(X > Y), never paired; they record no learning start, so "
+            "their score counts every evaluation after step 0 (compare over a window that "
+            "starts after every run's learning start, since=)."
         )
     for env, scores in scores_of.items():
         finals = scores_by_variant(runs, env, score=final_return)

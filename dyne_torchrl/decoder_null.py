@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dyne_torchrl.aggregates import CONFIDENCE, REPS
+from dyne_torchrl.anchors import PUBLISHED
 from dyne_torchrl.config.naming import null_variant
 from dyne_torchrl.curve_table import count_span, few_seeds_caveat
 from dyne_torchrl.runs import Run
@@ -180,6 +181,31 @@ def null_spread(null: Null) -> np.ndarray:
     )
 
 
+def decoder_noise_sd(null: Null) -> float | None:
+    """The SD of one run's score under decoder noise alone: the null draws' pooled within-seed
+    SD, ``sqrt(sum_s sum_j (n_sj - mean_s)^2 / sum_s (m_s - 1))`` (None below 2 degrees of
+    freedom). Unlike :func:`null_spread`'s leave-one-out differences it does not grow as a seed
+    has fewer draws."""
+    dof = sum(len(draws) - 1 for draws in null.values())
+    if dof < 2:
+        return None
+    squares = sum(
+        float(((np.array(list(draws.values())) - np.mean(list(draws.values()))) ** 2).sum())
+        for draws in null.values()
+    )
+    return float(np.sqrt(squares / dof))
+
+
+def has_redraws(null: Null) -> bool:
+    """Whether any null draw redrew the decoder (the baseline's own run alone is no null)."""
+    return any(draw is not None for draws in null.values() for draw in draws)
+
+
+def draw_lists(null: Null) -> dict[int, list[float]]:
+    """``{seed: [scores of its null draws]}``: the null as :func:`compare_with_null` takes it."""
+    return {s: list(draws.values()) for s, draws in null.items()}
+
+
 def spread_sentence(null: Null) -> str:
     """The null's own spread in words, for a caption: what decoder noise alone produces."""
     differences = null_spread(null)
@@ -192,6 +218,12 @@ def spread_sentence(null: Null) -> str:
         f"{sd:.2f} (largest {np.abs(differences).max():.2f}; {len(differences)} draws on "
         f"{seeds} seeds); a mean of n = {seeds} such differences, one per seed, has SD about "
         f"{sd / np.sqrt(seeds):.2f}: effects of that size are what decoder noise alone gives."
+        + (
+            ""
+            if (pooled := decoder_noise_sd(null)) is None
+            else f" One run's score under decoder noise alone has SD {pooled:.2f} (the draws' "
+            "pooled within-seed SD)."
+        )
     )
 
 
@@ -213,10 +245,14 @@ def null_rows(
 ) -> list[tuple[str, NullComparison, float]]:
     """``(name, comparison, mean score over its seeds)`` of every variant of ``env`` outside
     the null, then of every null draw against the others of its seed."""
-    draws = {s: list(d.values()) for s, d in null.items()}
+    draws = draw_lists(null)
+    # Published runs share no seed's dataset or decoder: they are not compared by seed.
+    published = {r.variant for r in runs if r.env == env and r.revision == PUBLISHED}
     rows = []
     for variant, values in scores_by_variant(runs, env, score).items():
-        if variant not in members and (found := compare_with_null(values, draws, seed, reps)):
+        if variant in members | published:
+            continue
+        if found := compare_with_null(values, draws, seed, reps):
             rows.append((variant, found, float(np.mean([values[s] for s in found.ranks]))))
     for draw in sorted({d for ds in null.values() for d in ds}, key=_draw_order):
         values, others = leave_one_out(null, draw)
@@ -255,8 +291,8 @@ def null_table(
     lines, counts = [], set()
     for env in dict.fromkeys(run.env for run in runs):
         null = null_scores(runs, env, baseline, score, include_baseline)
-        if all(draw is None for draws in null.values() for draw in draws):
-            continue  # no redrawn decoder: the baseline alone is no null
+        if not has_redraws(null):
+            continue
         rows = null_rows(runs, env, null, baseline, score, members, seed, reps)
         counts |= {len(comparison.ranks) for _, comparison, _ in rows}
         lines += ["", f"### {env_title(env)}", ""]

@@ -84,7 +84,15 @@ def revisions_note(runs: Sequence[Run]) -> str:
 
 
 def summarize(
-    sources: Iterable[str | os.PathLike],
+    sources: Iterable[str | os.PathLike], *args, finished_only: bool = False, **kwargs
+) -> tuple[Path, Path]:
+    """:func:`summarize_runs` of the runs of ``sources`` (sweep directories or curves files);
+    ``finished_only``: without the runs short of their ``total_steps`` (a sweep in progress)."""
+    return summarize_runs(load_runs(sources, finished_only), *args, **kwargs)
+
+
+def summarize_runs(
+    runs: Sequence[Run],
     out_dir: str | os.PathLike,
     steps: Sequence[int] = DEFAULT_STEPS,
     name: str = "curves",
@@ -95,9 +103,8 @@ def summarize(
     anchors: Sequence[Anchor] = (),
     include_untrained: bool = False,
     interaction: bool = False,
-    finished_only: bool = False,
 ) -> tuple[Path, Path]:
-    """Plot the runs of ``sources`` (sweep directories or curves files) to
+    """Plot ``runs`` to
     ``<out_dir>/<name>.png``, their performance profiles to ``<name>-profiles.png``, and
     tabulate them in ``<out_dir>/<name>.md``; return the curves' PNG and the table's path.
 
@@ -110,12 +117,11 @@ def summarize(
     evaluation). ``include_untrained``: score every evaluation, step 0 included (the tables
     before issue 26).
     ``interaction``: curves against all the env steps a run used, its embedding's random steps
-    first (the scores do not depend on it). ``finished_only``: leave out the runs short of their
-    ``total_steps`` (a sweep in progress). ``anchors``: published curves drawn and tabulated
+    first (the scores do not depend on it). ``anchors``: published curves drawn and tabulated
     beside the runs of their environment (an :class:`~dyne_torchrl.anchors.AnchorError` if none
     is for the runs' environments)."""
     reps = REPS if reps is None else reps
-    runs = windowed(load_runs(sources, finished_only), until, since)
+    runs = windowed(runs, until, since)
     anchors = anchors_for(anchors, {run.env for run in runs})
     curves = learning_curves([shifted(run) for run in runs] if interaction else runs)
     xlabel = INTERACTION_LABEL if interaction else "environment steps"

@@ -27,6 +27,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from omegaconf import OmegaConf
 
 from dyne_torchrl.cache import MANIFEST, ArtifactError, verify_checksums
 from dyne_torchrl.checkpoint import atomic_file
@@ -74,15 +75,58 @@ DEFAULT_FIGURES = (
 _DECODER_LINE = re.compile(r"\] - (?:Reusing|Building) decoder (\S+)\s*$")
 
 
-def decoder_artifact(run: Run) -> Path | None:
-    """The decoder artifact the run last logged using, or None for a run that logged none (a
-    raw-action agent)."""
-    found = None
+def logged_decoders(run: Run) -> list[Path]:
+    """The distinct decoder artifacts the run's logs name, in the order first named."""
+    found: dict[Path, None] = {}
     for log in sorted(Path(run.path).glob("*.log")):
         for line in log.read_text(errors="replace").splitlines():
             if match := _DECODER_LINE.search(line):
-                found = Path(match[1])
-    return found
+                found.setdefault(Path(match[1]))
+    return list(found)
+
+
+def _wanted_key(run: Run) -> tuple:
+    """What the decoder key of the run's own decoder says: its regularizer (kind and ν_d, None
+    at ν_d = 0) and its decoder seed, from the run's saved config."""
+    config = OmegaConf.load(Path(run.path) / ".hydra" / "config.yaml")
+    kind = OmegaConf.select(config, "iso.kind")
+    target = OmegaConf.select(config, "iso.target", default="decoder")
+    iso = None if kind is None or target == "encoder" else kind
+    coeff = None if iso is None else float(OmegaConf.select(config, "iso.decoder_coeff"))
+    return iso, coeff, OmegaConf.select(config, "embedding.decoder_seed")
+
+
+def _artifact_key(artifact: Path) -> tuple:
+    try:
+        key = json.loads((artifact / MANIFEST).read_text())["key"]
+    except (OSError, ValueError, KeyError) as err:
+        raise ResultsError(
+            f"The decoder artifact {artifact} has no readable manifest ({err}): the artifact a "
+            "run's log names is missing or changed; restore it at that path, or leave "
+            "--geometry out."
+        ) from err
+    iso = key.get("iso")
+    coeff = None if iso is None else float(iso["decoder_coeff"])
+    return (None if iso is None else iso["kind"]), coeff, key["decoder"].get("decoder_seed")
+
+
+def decoder_artifact(run: Run) -> Path | None:
+    """The decoder artifact the run acted through, or None for a run that logged none (a
+    raw-action agent). A run's log can name several: a regularized run builds its decoder and
+    then loads the ν = 0 decoder it measures |Δa| against; the run's own is the one whose key
+    holds the run's regularizer and decoder seed. None or several matching is an error."""
+    logged = logged_decoders(run)
+    if not logged:
+        return None
+    wanted = _wanted_key(run)
+    matching = [artifact for artifact in logged if _artifact_key(artifact) == wanted]
+    if len(matching) != 1:
+        raise ResultsError(
+            f"{run_label(run)} ({run.path}): {len(matching)} of the decoders its log names "
+            f"({', '.join(a.name for a in logged)}) hold its settings (iso, ν_d, decoder seed "
+            f"= {wanted}); expected one."
+        )
+    return matching[0]
 
 
 def decoder_figures(artifact: Path) -> dict[str, float]:
@@ -93,8 +137,9 @@ def decoder_figures(artifact: Path) -> dict[str, float]:
         geometry = json.loads((artifact / GEOMETRY).read_text())
     except (OSError, ValueError, ArtifactError) as err:
         raise ResultsError(
-            f"Cannot read the geometry of the decoder artifact {artifact} ({err}); point "
-            "DYNE_CACHE's runs at the cache they were trained in, or leave --geometry out."
+            f"Cannot read the geometry of the decoder artifact {artifact} ({err}): the artifact "
+            "a run's log names is missing or changed; restore it at that path, or leave "
+            "--geometry out."
         ) from err
     return {name: float(geometry.get(name, math.nan)) for name in FIGURES}
 
@@ -102,8 +147,6 @@ def decoder_figures(artifact: Path) -> dict[str, float]:
 def _load_decoder(artifact: Path):
     """The decoder of a (checked) artifact, on the CPU, from its settings and state dict."""
     # Imported here: the tables read geometry files and need no torch.
-    from omegaconf import OmegaConf
-
     from dyne_torchrl.embedding.artifact import load_state
     from dyne_torchrl.modules.action_embedding import ActionDecoder
 
@@ -142,6 +185,11 @@ def write_geometry(
     a null draw's |Δa| against its seed's ``baseline`` decoder; a DynE run that logged no
     decoder (e.g. read from a curves file) is a :class:`ResultsError` before anything is
     written."""
+    if nameless := [run_label(run) for run in runs if not (run.revision or revision)]:
+        raise ResultsError(
+            f"No code revision for {', '.join(nameless)}: a run directory does not record it; "
+            "name the commit the runs came from (--revision)."
+        )
     if missing := missing_geometry(runs):
         raise ResultsError(
             f"No decoder artifact in the log of {', '.join(missing)}: --geometry reads the runs' "

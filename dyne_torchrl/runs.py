@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 from omegaconf import OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
 from dyne_torchrl.anchors import PUBLISHED, AnchorError, is_seed_file, read_seed_curves
 from dyne_torchrl.checkpoint import EVAL_LOG, atomic_file, read_eval_log
@@ -51,8 +52,9 @@ class Run:
     None where its config does not say). ``learning_starts``: the raw step after which its agent
     updates (``agent.init_random_steps``): evaluations at or before it are of an untrained actor.
     ``revision``: the code revision it ran from, where a curves file records it ("" otherwise).
-    ``total_steps``: the raw steps its config asks for (None from a curves file, which holds
-    finished runs): a run whose last evaluation is short of it is still running, or was stopped.
+    ``total_steps``: the raw steps its config asks for (None from a curves file, which
+    :func:`write_curves` fills with finished runs only): a run whose last evaluation is short of
+    it is still running, or was stopped.
     """
 
     path: Path
@@ -124,8 +126,19 @@ def read_run(eval_file: Path) -> Run:
         decoder_seed=decoder_seed,
         embedding_steps=0 if agent == "td3" else embedding_steps(get),
         learning_starts=int(get("agent.init_random_steps", 0)),
-        total_steps=None if get("total_steps") is None else int(get("total_steps")),
+        total_steps=_total_steps(get, config_file),
     )
+
+
+def _total_steps(get, config_file: Path) -> int | None:
+    """A run's ``total_steps`` from its config (None if it has none), as a whole number."""
+    try:
+        value = get("total_steps")
+        return None if value is None else int(float(value))
+    except (OmegaConfBaseException, TypeError, ValueError) as err:  # unresolvable, or no number
+        raise ResultsError(
+            f"{config_file}: total_steps cannot be read as a number of steps ({err})."
+        ) from err
 
 
 def embedding_steps(get) -> int | None:
@@ -201,6 +214,12 @@ def write_curves(runs: Sequence[Run], path: str | os.PathLike, revision: str = "
     step, in table order); ``revision`` names the code of the runs that do not record one."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    running = [f"{run_label(run)} ({run.path})" for run in runs if not run.finished]
+    if running:
+        raise ResultsError(
+            f"{', '.join(running)} short of its total_steps: a curves file holds finished runs "
+            "(plot.py --finished leaves the others out)."
+        )
     missing = [run_label(run) for run in runs if not (run.revision or revision)]
     if missing:
         raise ResultsError(

@@ -21,7 +21,15 @@ from pathlib import Path
 from typing import Any
 
 from dyne_torchrl.config.naming import PAPER_COEFFS
-from dyne_torchrl.embedding.nu_sweep import COLUMNS, SWEPT_MAP, acting_nu
+from dyne_torchrl.embedding.nu_sweep import (
+    ACTING_FRACTION,
+    COLUMNS,
+    MAX_LATENT_ERROR,
+    SWEPT_MAP,
+    acting_nu,
+    mean_rows,
+    own_measure,
+)
 from dyne_torchrl.variants import ResultsError
 
 #: The kinds' names in the seed's words.
@@ -102,21 +110,6 @@ def _nu(value: float, stage: str) -> str:
     return f"{text} (paper)" if value == PAPER_COEFFS[stage] else text
 
 
-def _mean_rows(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    groups: dict[tuple[str, float], list[dict[str, Any]]] = {}
-    for row in rows:
-        groups.setdefault((row["kind"], row["nu"]), []).append(row)
-    return [
-        {
-            "kind": kind,
-            "nu": nu,
-            "seeds": len(group),
-            **{column: sum(r[column] for r in group) / len(group) for column in COLUMNS},
-        }
-        for (kind, nu), group in groups.items()
-    ]
-
-
 def sweep_table(rows: Sequence[dict[str, Any]]) -> str:
     """A sweep's rows as one markdown table (means over seeds), the acting ν of each kind in
     bold with the distortion that makes it act."""
@@ -124,31 +117,45 @@ def sweep_table(rows: Sequence[dict[str, Any]]) -> str:
     if len(targets) != 1:
         raise ResultsError(f"A sweep table holds one target; the rows have {sorted(targets)}.")
     stage = SWEPT_MAP[targets.pop()]
-    acting = acting_nu(rows)
+    try:
+        acting = acting_nu(rows)
+    except ValueError as err:
+        raise ResultsError(f"{err} Write the sweep with sota_scripts/nu_sweep.py.") from err
     columns = DECODER_COLUMNS if stage == "decoder" else ENCODER_COLUMNS
     head = ["kind", f"ν_{stage[0]}", *(heading for heading, _ in columns)]
     if stage == "decoder":
         head.append("mean / max \\|Δa\\|")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for row in _mean_rows(rows):
-        bold = row["kind"] != "none" and acting.get(row["kind"]) == row["nu"]
-        own = f"data/{'iso' if row['kind'] == 'relaxed' else row['kind']}"
+    for (kind, nu), row in mean_rows(rows).items():
+        bold = kind != "none" and acting.get(kind) == nu
+        own = own_measure(kind)
 
         def cell(column: str, value: float, bold=bold, own=own) -> str:
             text = _number(value, DIGITS.get(column, 3))
             return f"**{text}**" if bold and column == own else text
 
-        nu = _nu(row["nu"], stage)
-        cells = [KIND_NAMES.get(row["kind"], row["kind"]), f"**{nu}**" if bold else nu]
+        cells = [KIND_NAMES.get(kind, kind), f"**{_nu(nu, stage)}**" if bold else _nu(nu, stage)]
         cells += [cell(column, row[column]) for _, column in columns]
         if stage == "decoder":
             moved = (row["delta_action_mean"], row["delta_action_max"])
             cells.append("-" if math.isnan(moved[0]) else " / ".join(map(_number, moved)))
         lines.append("| " + " | ".join(cells) + " |")
+    return _note(rows) + "\n\n" + "\n".join(lines) + "\n"
+
+
+def _note(rows: Sequence[dict[str, Any]]) -> str:
     seeds = sorted({row["seed"] for row in rows})
-    note = (
-        f"Seed{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))}"
-        f"{' (means)' if len(seeds) > 1 else ''}; bold: the acting ν of each kind, the smallest "
-        "that halves its own distortion on data at a latent error <= 0.1, and that distortion."
+    per_row: dict[tuple[str, float], set[int]] = {}
+    for row in rows:
+        per_row.setdefault((row["kind"], row["nu"]), set()).add(row["seed"])
+    if len(seeds) == 1:
+        which = f"Seed {seeds[0]}"
+    elif all(found == set(seeds) for found in per_row.values()):
+        which = f"Seeds {', '.join(map(str, seeds))} (means)"
+    else:
+        which = f"Seeds {', '.join(map(str, seeds))} (means over the seeds each row has)"
+    return (
+        f"{which}; bold: the acting ν of each kind, the smallest that leaves at most "
+        f"{ACTING_FRACTION:g} of its own ν = 0 distortion on data at a latent error <= "
+        f"{MAX_LATENT_ERROR:g}, and that distortion."
     )
-    return note + "\n\n" + "\n".join(lines) + "\n"

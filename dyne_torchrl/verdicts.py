@@ -5,27 +5,28 @@ Each claim of the seed that RESULTS.md settles reads "variant X learns faster th
 decoder-noise null of its seeds (:mod:`dyne_torchrl.decoder_null`: the effect, its interval, the
 rank test) and, where a second baseline is named (``versus``, e.g. TD3), X's paired difference
 to it over the shared seeds. The rule, in one place so that a verdict's words follow from its
-numbers:
+numbers, applied in this order to the numbers as the table prints them (2 decimals):
 
-- against the null, with margin δ = the SD of a null draw minus the mean of its seed's other
-  draws (:func:`~dyne_torchrl.decoder_null.null_spread`: what one redraw of the decoder moves a
-  run's score by):
+- against the null, with δ = the SD of one run's score under decoder noise alone
+  (:func:`~dyne_torchrl.decoder_null.decoder_noise_sd`, the null draws' pooled within-seed SD):
 
-  - **supported** when the effect's interval lies above 0 and the rank test puts X above the
-    null (one-sided p < :data:`ALPHA`);
-  - **not supported** when the interval's upper end lies below δ: the runs exclude a gain as
-    large as the one decoder noise alone makes (an effect below the null is a special case);
-  - **cannot tell at this n** otherwise: the interval holds both no gain and a gain of δ;
+  1. **supported** when the effect's interval lies above 0 and the rank test puts X above the
+     null (one-sided p < :data:`ALPHA`): a gain, however small (the reason says when it is
+     smaller than δ);
+  2. **not supported** when the interval's upper end lies below δ (and, by 1, the interval
+     does not lie above 0): the runs exclude a gain as large as the noise of one redrawn decoder;
+  3. **cannot tell at this n** otherwise: the interval holds 0 and reaches δ.
 
 - against ``versus``: supported when the paired difference's interval lies above 0, not supported
-  when it lies at or below 0, cannot tell otherwise;
+  when its upper end is at or below 0, cannot tell otherwise;
 - the claim: supported when both parts are, not supported when either is not, else cannot tell;
-  on fewer than :data:`MIN_SEEDS` seeds always "cannot tell at this n" (a percentile interval
-  over 3 seeds is about their range, not a confidence interval).
+  on fewer than :data:`MIN_SEEDS` seeds (in either part) always "cannot tell at this n": a
+  percentile interval over 3 seeds is about their range, not a confidence interval.
 
-δ is a choice, stated with every table: a gain smaller than what redrawing the decoder does is not
-one a user of the method could see; with few seeds the interval is wide and the verdict is
-"cannot tell".
+δ is a choice, stated with every table, and an estimate from the null's draws: with few draws
+it moves between refreshes of the table, and so can a verdict that rests on it (rule 2). Percentile
+intervals at 5-10 seeds are narrower than a confidence interval, which makes rules 1 and 2 easier
+to meet than their words suggest: read the verdicts with their n.
 """
 
 from __future__ import annotations
@@ -35,13 +36,16 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from dyne_torchrl.aggregates import CONFIDENCE, REPS, paired_difference
+from dyne_torchrl.anchors import PUBLISHED
 from dyne_torchrl.config.naming import null_variant
 from dyne_torchrl.curve_table import few_seeds_caveat
 from dyne_torchrl.decoder_null import (
     NullComparison,
     compare_with_null,
+    decoder_noise_sd,
+    draw_lists,
+    has_redraws,
     null_scores,
-    null_spread,
 )
 from dyne_torchrl.runs import Run
 from dyne_torchrl.scores import run_score, score_description, scores_by_variant
@@ -51,6 +55,8 @@ from dyne_torchrl.variants import ResultsError, env_title
 ALPHA = 0.05
 #: The fewest seeds a verdict other than "cannot tell" rests on.
 MIN_SEEDS = 5
+#: The decimals the table prints effects, intervals and δ with, and the rule compares them at.
+DECIMALS = 2
 SUPPORTED, NOT_SUPPORTED, CANNOT_TELL = "supported", "not supported", "cannot tell at this n"
 
 
@@ -78,23 +84,33 @@ def parse_claims(text: str) -> list[Claim]:
     return claims
 
 
-def null_part(comparison: NullComparison, margin: float) -> tuple[str, str]:
-    """The verdict against the null and why (the module's rule)."""
-    if comparison.low > 0 and comparison.p_above < ALPHA:
-        return SUPPORTED, f"interval above 0, p above = {comparison.p_above:.3g}"
-    if comparison.high < margin:
-        where = "below the null" if comparison.high < 0 else f"upper end < δ = {margin:.2f}"
-        return NOT_SUPPORTED, f"no gain as large as decoder noise, {where}"
-    if comparison.low > 0:
+def _shown(value: float) -> float:
+    return round(value, DECIMALS)
+
+
+def null_part(comparison: NullComparison, margin: float | None) -> tuple[str, str]:
+    """The verdict against the null and why (rules 1-3 of the module), ``margin`` = δ (None:
+    not yet measured, so only rule 1 can decide)."""
+    low, high = _shown(comparison.low), _shown(comparison.high)
+    if low > 0 and comparison.p_above < ALPHA:
+        small = margin is not None and high < _shown(margin)
+        size = f", smaller than δ = {margin:.{DECIMALS}f}" if small else ""
+        return SUPPORTED, f"interval above 0, p above = {comparison.p_above:.3g}{size}"
+    if margin is None:
+        return CANNOT_TELL, "no δ yet (the null needs 2 or more draws on some seed)"
+    if high < _shown(margin):
+        where = "below the null" if high < 0 else f"upper end < δ = {margin:.{DECIMALS}f}"
+        return NOT_SUPPORTED, f"no gain as large as one redrawn decoder's noise, {where}"
+    if low > 0:
         return CANNOT_TELL, f"interval above 0 but p above = {comparison.p_above:.3g}"
-    return CANNOT_TELL, f"interval holds 0 and δ = {margin:.2f}"
+    return CANNOT_TELL, f"interval holds 0 and reaches δ = {margin:.{DECIMALS}f}"
 
 
 def versus_part(low: float, high: float, versus: str) -> tuple[str, str]:
     """The verdict against a second baseline from the paired difference's interval."""
-    if low > 0:
+    if _shown(low) > 0:
         return SUPPORTED, f"above {versus}"
-    if high <= 0:
+    if _shown(high) <= 0:
         return NOT_SUPPORTED, f"not above {versus}"
     return CANNOT_TELL, f"interval vs {versus} holds 0"
 
@@ -106,29 +122,20 @@ def combined(*words: str) -> str:
     return SUPPORTED if all(word == SUPPORTED for word in words) else CANNOT_TELL
 
 
-def margin_of(null: dict[int, dict[int | None, float]]) -> float | None:
-    """δ: the SD of the null's leave-one-out differences; None below two such differences."""
-    differences = null_spread(null)
-    return float(differences.std(ddof=1)) if len(differences) >= 2 else None
-
-
 def _cells(
     claim: Claim,
     comparison: NullComparison | None,
     margin: float | None,
     versus: tuple[float, float, float, int] | None,
     versus_name: str | None,
+    has_runs: bool,
 ) -> tuple[list[str], int | None]:
     if comparison is None:
-        # Not run yet, or no seed it shares with the null.
         dashes = ["-"] * (3 if versus_name else 2)
-        return [claim.label, claim.variant, "0", *dashes, "no runs yet"], None
+        why = "no seed it shares with the null yet" if has_runs else "no runs yet"
+        return [claim.label, claim.variant, "0", *dashes, why], None
     n = len(comparison.ranks)
-    parts = [
-        null_part(comparison, margin)
-        if margin is not None
-        else (CANNOT_TELL, "no null spread yet (a seed needs 2 null draws)")
-    ]
+    parts = [null_part(comparison, margin)]
     cells = [
         claim.label,
         claim.variant,
@@ -136,6 +143,7 @@ def _cells(
         f"{comparison.effect:+.2f} [{comparison.low:+.2f}, {comparison.high:+.2f}]",
         f"{comparison.p_above:.3g}",
     ]
+    fewest = n
     if versus_name:
         if versus is None:
             parts.append((CANNOT_TELL, f"no {versus_name} run on its seeds"))
@@ -144,11 +152,27 @@ def _cells(
             mean, low, high, shared = versus
             parts.append(versus_part(low, high, versus_name))
             cells.append(f"{mean:+.2f} [{low:+.2f}, {high:+.2f}] (n={shared})")
-    if n < MIN_SEEDS:
-        parts.append((CANNOT_TELL, f"{n} < {MIN_SEEDS} seeds"))
-    word = combined(*(word for word, _ in parts)) if n >= MIN_SEEDS else CANNOT_TELL
+            fewest = min(fewest, shared)
+    if fewest < MIN_SEEDS:
+        parts.append((CANNOT_TELL, f"{fewest} < {MIN_SEEDS} seeds"))
+        word = CANNOT_TELL
+    else:
+        word = combined(*(word for word, _ in parts))
     cells.append(f"**{word}**: {'; '.join(reason for _, reason in parts)}")
     return cells, n
+
+
+def _check_claims(claims: Sequence[Claim], runs: Sequence[Run], baseline: str, versus) -> None:
+    published = {run.variant for run in runs if run.revision == PUBLISHED}
+    for claim in claims:
+        if claim.variant in (baseline, null_variant(baseline)):
+            raise ResultsError(
+                f"claims: {claim.variant} is the null itself; a claim names another variant."
+            )
+        if claim.variant in published:
+            raise ResultsError(f"claims: {claim.variant} is a published run, with no null.")
+    if versus in published:
+        raise ResultsError(f"versus: {versus} is a published run, which pairs with no seed.")
 
 
 def verdict_table(
@@ -164,15 +188,15 @@ def verdict_table(
     effect against the null with interval and rank test, its paired difference to ``versus``
     and the verdict by the module's rule."""
     claims = parse_claims(claims) if isinstance(claims, str) else list(claims)
+    _check_claims(claims, runs, baseline, versus)
     score = functools.partial(run_score, include_untrained=include_untrained)
     lines, counts = [], set()
     for env in dict.fromkeys(run.env for run in runs):
         null = null_scores(runs, env, baseline, score)
-        if all(draw is None for draws in null.values() for draw in draws):
-            continue  # no redrawn decoder: no null to judge against
-        draws = {s: list(d.values()) for s, d in null.items()}
-        scores = scores_by_variant(runs, env, score)
-        margin = margin_of(null)
+        if not has_redraws(null):
+            continue
+        draws, scores = draw_lists(null), scores_by_variant(runs, env, score)
+        margin = decoder_noise_sd(null)
         paired = paired_difference(scores, versus, seed, reps) if versus else {}
         head = ["claim", "variant", "n", "effect vs null", "p above"]
         head += [f"Δ vs {versus}"] if versus else []
@@ -181,15 +205,28 @@ def verdict_table(
         for claim in claims:
             values = scores.get(claim.variant, {})
             comparison = compare_with_null(values, draws, seed, reps) if values else None
-            cells, n = _cells(claim, comparison, margin, paired.get(claim.variant), versus)
+            cells, n = _cells(
+                claim, comparison, margin, paired.get(claim.variant), versus, bool(values)
+            )
             counts |= {n} if n else set()
             lines.append("| " + " | ".join(cells) + " |")
-        delta = "not yet measured" if margin is None else f"{margin:.2f}"
-        lines += ["", f"δ (the null's per-draw SD) = {delta}."]
+        redrawn = [d for d in null.values() if len(d) > 1]  # seeds that measure the noise
+        delta = "not yet measured" if margin is None else f"{margin:.{DECIMALS}f}"
+        lines += [
+            "",
+            f"δ (one run's score under decoder noise alone: the pooled within-seed SD of "
+            f"{sum(map(len, redrawn))} null draws on {len(redrawn)} seeds) = {delta}.",
+        ]
     if not lines:
         return ""
     against = (
         f"; Δ vs {versus}: paired difference over shared seeds, percentile bootstrap"
+        if versus
+        else ""
+    )
+    versus_rule = (
+        f" Against {versus} the paired interval must lie above 0 for support; an upper end at "
+        "or below 0 makes the claim not supported."
         if versus
         else ""
     )
@@ -199,12 +236,12 @@ def verdict_table(
         f"ν = 0, the decoder alone redrawn){' and ' + versus if versus else ''}. Effect vs null: "
         f"mean over seeds of the score minus its seed's null mean, {CONFIDENCE:.0%} "
         f"percentile-bootstrap interval over seeds and null draws ({reps} resamples); p above: "
-        f"the exact rank test's one-sided p{against}. Verdict (dyne_torchrl.verdicts): "
-        f"supported when the interval lies above 0 and p < {ALPHA:g}; not supported when its "
-        "upper end lies below δ, the null's per-draw SD (no gain as large as decoder noise "
-        f"alone makes); otherwise, or on fewer than {MIN_SEEDS} seeds, cannot tell at this n"
-        + (f"; against {versus} its interval must lie above 0 too" if versus else "")
-        + ". "
+        f"the exact rank test's one-sided p{against}. Verdict (dyne_torchrl.verdicts), in this "
+        f"order on the printed numbers: supported when the interval lies above 0 and p < "
+        f"{ALPHA:g}; not supported when its upper end lies below δ, one run's decoder noise (the "
+        f"runs exclude a gain that large); otherwise cannot tell at this n, and always below "
+        f"{MIN_SEEDS} seeds.{versus_rule} δ is estimated from the null's draws; percentile "
+        "intervals at so few seeds are narrower than confidence intervals. "
         + few_seeds_caveat(counts, "each interval", "the effect")
     )
     return "\n".join([caption.rstrip(), *lines]) + "\n"

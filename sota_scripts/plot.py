@@ -38,7 +38,7 @@ from pathlib import Path
 
 from dyne_torchrl.anchors import AnchorError, read_anchors
 from dyne_torchrl.curve_table import DEFAULT_STEPS
-from dyne_torchrl.report import summarize
+from dyne_torchrl.report import summarize_runs
 from dyne_torchrl.run_geometry import write_geometry
 from dyne_torchrl.runs import load_runs, write_curves
 from dyne_torchrl.variants import ResultsError
@@ -116,7 +116,7 @@ def main(argv: list[str] | None = None) -> None:
         help="leave out runs short of their total_steps (a sweep in progress), naming them",
     )
     parser.add_argument(
-        "--revision", default="", help="the code revision of the runs, for --export"
+        "--revision", default="", help="the code revision of the runs, for --export and --geometry"
     )
     args = parser.parse_args(argv)
     out = args.out or (
@@ -124,20 +124,19 @@ def main(argv: list[str] | None = None) -> None:
     )
     try:
         anchors = [anchor for path in args.anchors for anchor in read_anchors(path)]
+        # Read once: a sweep still running must give the curves, geometry and tables one state.
+        runs = load_runs(args.sweep_dirs)
         if args.finished:
-            running = [r for r in load_runs(args.sweep_dirs) if not r.finished]
-            for run in running:
+            for run in (r for r in runs if not r.finished):
                 at = f"at {run.steps[-1]} of {run.total_steps}"
                 print(f"left out, in progress: {run.path} ({at})")
+            runs = [run for run in runs if run.finished]
         if args.export is not None:
-            exported = write_curves(
-                load_runs(args.sweep_dirs, args.finished), args.export, args.revision
-            )
+            exported = write_curves(runs, args.export, args.revision)
         if args.geometry is not None:
-            runs = load_runs(args.sweep_dirs, args.finished)
             print(f"Wrote {write_geometry(runs, args.geometry, args.revision)}")
-        png, table = summarize(
-            args.sweep_dirs,
+        png, table = summarize_runs(
+            runs,
             out,
             args.steps,
             args.name,
@@ -148,7 +147,6 @@ def main(argv: list[str] | None = None) -> None:
             anchors=anchors,
             include_untrained=args.include_step0,
             interaction=args.interaction,
-            finished_only=args.finished,
         )
     except (AnchorError, ResultsError) as err:
         raise SystemExit(f"error: {err}") from err

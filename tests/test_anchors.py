@@ -93,6 +93,24 @@ def test_published_runs_compare_with_ours_unpaired():
     assert "40 runs" not in table and "20 runs (code revision published)" in table
 
 
+def test_our_runs_pair_with_ours_and_never_with_published_ones(tmp_path):
+    from test_results import write_run
+
+    steps = list(range(0, 300_001, 5000))
+    for seed in range(3):
+        for agent, level in (("td3", 500.0), ("dyne_td3", 900.0)):
+            returns = [level + seed] * len(steps)
+            write_run(tmp_path, "hopper", agent, seed, returns, steps=steps)
+    table = marked_table(
+        {"kind": "statistics", "source": f"{tmp_path},{ANCHORS / 'td3_tianshou2021_seeds.csv'}",
+         "env": "hopper", "until": 300_000, "since": 30_000, "baseline": "TD3", "reps": 200},
+        ANCHORS,
+    )  # fmt: skip
+    rows = {line.split(" | ")[0].strip("| "): line.split(" | ") for line in table.splitlines()}
+    assert rows["DynE-TD3"][6] == "400.00 [400.00, 400.00] (n=3)"  # ours, paired by seed
+    assert rows["TD3 Tianshou (v3)"][6] == "-"  # published: never paired
+
+
 def test_a_bad_per_seed_file_is_named(tmp_path):
     path = tmp_path / "seeds.csv"
     path.write_text("env,label,step,seed,return\nhopper,x,0,zero,1.0\n")

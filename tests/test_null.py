@@ -1,13 +1,19 @@
 """Effects against the decoder-noise null (``dyne_torchrl.decoder_null``) on hand-computed cases."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from test_results import write_run
 
+from dyne_torchrl.anchors import PUBLISHED
 from dyne_torchrl.decoder_null import (
     compare_with_null,
+    decoder_noise_sd,
+    draw_lists,
     effect,
     effect_interval,
+    has_redraws,
     leave_one_out,
     null_ranks,
     null_scores,
@@ -16,7 +22,7 @@ from dyne_torchrl.decoder_null import (
     rank_test,
     spread_sentence,
 )
-from dyne_torchrl.runs import find_runs
+from dyne_torchrl.runs import Run, find_runs
 
 REPS = 2000
 
@@ -87,6 +93,16 @@ def test_the_null_spread_is_each_draw_minus_the_others():
     assert "needs a seed with 2 or more" in spread_sentence({0: {1: 1.0}})
 
 
+def test_decoder_noise_is_the_pooled_within_seed_sd():
+    # Seed 0: draws 0, 2 (squares 1 + 1); seed 1: 1, 1 (0); seed 2 one draw: 2 degrees of freedom.
+    null = {0: {None: 0.0, 1: 2.0}, 1: {None: 1.0, 1: 1.0}, 2: {None: 5.0}}
+    assert decoder_noise_sd(null) == pytest.approx(1.0)
+    assert decoder_noise_sd({0: {None: 0.0, 1: 2.0}}) is None  # one degree of freedom
+    assert "pooled within-seed SD" in spread_sentence(null)
+    assert has_redraws(null) and not has_redraws({0: {None: 1.0}, 1: {None: 2.0}})
+    assert draw_lists(null) == {0: [0.0, 2.0], 1: [1.0, 1.0], 2: [5.0]}
+
+
 @pytest.fixture
 def null_sweep(tmp_path):
     """Two seeds: DynE-TD3, three null draws, iso-TD3 above every draw, TD3 below."""
@@ -139,3 +155,11 @@ def test_the_null_table(null_sweep):
     rows = {line.split(" | ")[0].strip("| "): line.split(" | ") for line in apart.splitlines()}
     assert rows["DynE-TD3"][4] == "0:2 1:1 (of 4)" and "own run" not in apart
     assert null_table([r for r in runs if r.variant != "DynE-TD3 (null)"], reps=200) == ""
+
+
+def test_published_runs_are_not_compared_with_a_null_by_seed(null_sweep):
+    root, _ = null_sweep
+    published = Run(Path("p.csv"), "reacher_vertical", "TD3 paper (v1)", 0, np.array([0, 1000]),
+                    np.array([-50.0, 5.0]), revision=PUBLISHED)  # fmt: skip
+    table = null_table([*find_runs([root]), published], reps=100)
+    assert "TD3 paper (v1)" not in table and "| iso-TD3 |" in table

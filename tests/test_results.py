@@ -429,6 +429,9 @@ def test_a_sweep_in_progress_exports_and_plots_its_finished_runs_only(tmp_path, 
     assert f"left out, in progress: {running} (at 1000 of 5000)" in capsys.readouterr().out
     assert sorted(run.seed for run in read_curves(csv_file)) == [0, 2]
     assert "2 runs" in (tmp_path / "out" / "curves.md").read_text()
+    # A curves file holds finished runs only.
+    with pytest.raises(ResultsError, match="short of its total_steps"):
+        write_curves(list(runs.values()), tmp_path / "all.csv", "abc")
 
 
 def test_tables_say_how_many_random_steps_each_embedding_took():

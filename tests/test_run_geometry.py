@@ -14,20 +14,29 @@ from dyne_torchrl.run_geometry import (
     decoder_artifact,
     geometry_table,
     read_geometry,
+    redraw_delta,
     write_geometry,
 )
 from dyne_torchrl.runs import find_runs
 from dyne_torchrl.variants import ResultsError
 
 
-def artifact(cache, name, iso):
-    """A decoder artifact with a manifest of checksums and a geometry.json."""
+def manifest_key(kind=None, nu_d=None, decoder_seed=None):
+    """The parts of a decoder artifact's key that say which decoder it is."""
+    iso = None if kind is None else {"kind": kind, "decoder_coeff": nu_d, "sampling": "data"}
+    decoder = {"hidden": 400} | ({} if decoder_seed is None else {"decoder_seed": decoder_seed})
+    return {"decoder": decoder, "encoder": {}, "format": 1, "iso": iso}
+
+
+def artifact(cache, name, iso, key=None):
+    """A decoder artifact with a manifest (its key, checksums) and a geometry.json."""
     path = cache / name
     path.mkdir(parents=True)
     figures = dict.fromkeys(FIGURES, 1.0) | {"data/iso": iso}
     figures.pop("delta_action_mean")  # a ν = 0 decoder records no move
     (path / "geometry.json").write_text(json.dumps(figures))
-    (path / MANIFEST).write_text(json.dumps({"files": file_checksums(path)}))
+    manifest = {"files": file_checksums(path), "key": key or manifest_key()}
+    (path / MANIFEST).write_text(json.dumps(manifest))
     return path
 
 
@@ -39,20 +48,32 @@ def log_decoder(run_dir, *paths):
 
 @pytest.fixture
 def geometry_sweep(tmp_path):
+    """Two DynE-TD3 seeds, and iso-TD3 on seed 0 whose log names its own decoder, then the ν = 0
+    one it measures |Δa| against (as a run that builds its regularized decoder logs them)."""
     cache, sweep = tmp_path / "cache", tmp_path / "sweep"
     for seed, iso in ((0, 0.4), (1, 0.6)):
         run = write_run(sweep, "reacher_vertical", "dyne_td3", seed, [-50.0, -12.0])
-        stale = artifact(cache, f"decoder-old{seed}", 9.0)
-        log_decoder(run, stale, artifact(cache, f"decoder-{seed}", iso))  # the last one counts
+        log_decoder(run, artifact(cache, f"decoder-{seed}", iso))
+    regularized = write_run(sweep, "reacher_vertical", "dyne_td3", 0, [-50.0, -11.0], kind="iso",
+                            coeffs={"decoder_coeff": 0.01})  # fmt: skip
+    reg = artifact(cache, "decoder-reg", 0.1, manifest_key("iso", 0.01))
+    log_decoder(regularized, reg, cache / "decoder-0", reg)  # resumed: named again
     write_run(sweep, "reacher_vertical", "td3", 0, [-90.0, -20.0])  # no decoder: no row
     return tmp_path, find_runs([sweep])
 
 
-def test_a_run_names_the_last_decoder_its_log_names(geometry_sweep):
+def test_a_run_acts_through_the_decoder_that_holds_its_settings(geometry_sweep, tmp_path):
     root, runs = geometry_sweep
     by_variant = {(r.variant, r.seed): r for r in runs}
     assert decoder_artifact(by_variant["DynE-TD3", 1]) == root / "cache" / "decoder-1"
+    # Its own regularized decoder, not the ν = 0 reference its log names after it.
+    assert decoder_artifact(by_variant["iso-TD3 (ν_d=0.01)", 0]) == root / "cache" / "decoder-reg"
     assert decoder_artifact(by_variant["TD3", 0]) is None
+    # A log that names two decoders of the run's settings cannot say which it used.
+    twin = artifact(root / "cache", "decoder-twin", 0.5)
+    log_decoder(by_variant["DynE-TD3", 1].path, root / "cache" / "decoder-1", twin)
+    with pytest.raises(ResultsError, match="2 of the decoders its log names"):
+        decoder_artifact(by_variant["DynE-TD3", 1])
 
 
 def test_the_geometry_file_holds_each_dyne_run_and_reads_back(geometry_sweep):
@@ -62,26 +83,28 @@ def test_the_geometry_file_holds_each_dyne_run_and_reads_back(geometry_sweep):
     assert [(r["variant"], r["seed"], r["artifact"], r["data/iso"]) for r in rows] == [
         ("DynE-TD3", 0, "decoder-0", 0.4),
         ("DynE-TD3", 1, "decoder-1", 0.6),
+        ("iso-TD3 (ν_d=0.01)", 0, "decoder-reg", 0.1),
     ]
     assert all(r["revision"] == "aa6f8c3" and math.isnan(r["delta_action_mean"]) for r in rows)
     table = geometry_table(rows, ["data/iso", "delta_action_mean"])
     assert "| DynE-TD3 | 2 | 0.5 [0.4, 0.6] | - |" in table
+    assert "| iso-TD3 (ν_d=0.01) | 1 | 0.1 | - |" in table
     with pytest.raises(ResultsError, match="Unknown geometry figures"):
         geometry_table(rows, ["data/isometry"])
     marked = "<!-- table:g kind=geometry source=geo.csv figures=data/iso -->\n<!-- /table:g -->\n"
     new = regenerate(marked, path.parent)
-    assert "From geo.csv: 2 decoders." in new and "| DynE-TD3 | 2 | 0.5 [0.4, 0.6] |" in new
+    assert "From geo.csv: 3 decoders." in new and "| DynE-TD3 | 2 | 0.5 [0.4, 0.6] |" in new
 
 
 def test_a_changed_artifact_or_a_run_without_its_log_is_named(geometry_sweep):
     root, runs = geometry_sweep
     (root / "cache" / "decoder-1" / "geometry.json").write_text('{"data/iso": 0.0}')
     with pytest.raises(ResultsError, match=r"decoder-1 .*does not match its recorded SHA-256"):
-        write_geometry(runs, root / "geo.csv")
+        write_geometry(runs, root / "geo.csv", "abc")
     for log in (root / "sweep").rglob("dyne_td3.log"):
         log.unlink()
     with pytest.raises(ResultsError, match="No decoder artifact in the log of DynE-TD3 seed 0"):
-        write_geometry(runs, root / "geo.csv")
+        write_geometry(runs, root / "geo.csv", "abc")
     assert not (root / "geo.csv").exists()
 
 
@@ -108,7 +131,11 @@ def decoder_artifact_with_weights(cache, name, seed):
     torch.save(decoder.state_dict(), path / "decoder.pt")
     OmegaConf.save(OmegaConf.create({"k": 4, "hidden": 16, "dec_layers": 1}), path / "config.yaml")
     (path / "geometry.json").write_text(json.dumps(dict.fromkeys(FIGURES[:-2], 1.0)))
-    manifest = {"files": file_checksums(path), "info": {"action_dim": 2, "embed_dim": 2}}
+    manifest = {
+        "files": file_checksums(path),
+        "info": {"action_dim": 2, "embed_dim": 2},
+        "key": manifest_key(decoder_seed=seed or None),
+    }
     (path / MANIFEST).write_text(json.dumps(manifest))
     return path, decoder
 
@@ -124,7 +151,7 @@ def test_a_null_draw_is_measured_against_its_seed_own_decoder(tmp_path):
     log_decoder(write_run(sweep, "reacher_vertical", "dyne_td3", 0, [-50.0, -12.0]), own)
     null_run = write_run(sweep, "reacher_vertical", "dyne_td3", 0, [-50.0, -12.5], decoder_seed=1)
     log_decoder(null_run, drawn)
-    rows = read_geometry(write_geometry(find_runs([sweep]), tmp_path / "geo.csv"))
+    rows = read_geometry(write_geometry(find_runs([sweep]), tmp_path / "geo.csv", "abc"))
     with torch.no_grad():
         box = box_sample(2, torch.tensor(1.5), torch.device("cpu"))
         delta = (drawn_decoder.module(box) - own_decoder.module(box)).abs()
@@ -133,3 +160,4 @@ def test_a_null_draw_is_measured_against_its_seed_own_decoder(tmp_path):
     assert by_draw["1"]["delta_action_mean"] == pytest.approx(float(delta.mean()))
     assert by_draw["1"]["delta_action_max"] == pytest.approx(float(delta.max()))
     assert by_draw["1"]["delta_action_mean"] > 0
+    assert redraw_delta(own, own) == (0.0, 0.0)  # a decoder against itself moves nothing

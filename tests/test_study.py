@@ -159,8 +159,9 @@ def test_the_script_writes_the_reruns_of_the_best_of_each_kind(tmp_path, capsys)
     write_trial(tmp_path, 2, [(0, -9.0), (100, -5.0), (200, -5.0), (300, -5.0)], kind=None)
     jobs = tmp_path / "tuned.jobs"
     argv = [str(tmp_path), "--out", str(tmp_path / "out" / "nu_study"), "--jobs", str(jobs)]
-    with pytest.raises(SystemExit):  # --runs-dir missing
+    with pytest.raises(SystemExit) as exit_:  # --runs-dir missing
         study_script().main(argv)
+    assert exit_.value.code == 2 and "--jobs and --runs-dir go together" in capsys.readouterr().err
     study_script().main([*argv, "--runs-dir", "/runs"])
     lines = jobs.read_text().splitlines()
     assert "Wrote 20 reruns" in capsys.readouterr().out  # 2 kinds (not none) x 10 seeds

@@ -58,6 +58,10 @@ def test_an_encoder_sweep_has_the_encoder_columns(tmp_path):
     assert "| iso | **1e-3 (paper)** | **4.00** |" in table
     with pytest.raises(ResultsError, match="one target"):
         sweep_table([row("none", 0.0, 1.0), row("iso", 1e-3, 0.4, target="both")])
+    with pytest.raises(ResultsError, match="no nu = 0 row"):
+        sweep_table([row("iso", 1e-3, 0.4)])
+    uneven = [row("none", 0.0, 1.0), row("none", 0.0, 1.0, seed=1), row("iso", 1e-3, 0.4)]
+    assert sweep_table(uneven).startswith("Seeds 0, 1 (means over the seeds each row has)")
 
 
 def test_numbers_and_weights_are_written_as_the_paper_does():

@@ -1,11 +1,16 @@
 """The verdicts on the seed's claims (``dyne_torchrl.verdicts``): the rule on hand-made cases,
 and the table from runs."""
 
+import re
+from pathlib import Path
+
+import numpy as np
 import pytest
 from test_results import write_run
 
+from dyne_torchrl.anchors import PUBLISHED
 from dyne_torchrl.decoder_null import NullComparison
-from dyne_torchrl.runs import find_runs
+from dyne_torchrl.runs import Run, find_runs
 from dyne_torchrl.variants import ResultsError
 from dyne_torchrl.verdicts import (
     CANNOT_TELL,
@@ -13,7 +18,6 @@ from dyne_torchrl.verdicts import (
     SUPPORTED,
     Claim,
     combined,
-    margin_of,
     null_part,
     parse_claims,
     verdict_table,
@@ -21,41 +25,48 @@ from dyne_torchrl.verdicts import (
 )
 
 
-def comparison(effect, low, high, p_above=0.01):
-    return NullComparison(effect, low, high, {0: 1.0}, {0: 3}, p_above, 1 - p_above)
+def comparison(effect, low, high, p_above=0.01, n=6):
+    seeds = dict.fromkeys(range(n), 1.0)
+    return NullComparison(effect, low, high, seeds, dict.fromkeys(seeds, 3), p_above, 1 - p_above)
 
 
-def test_the_null_part_follows_the_rule():
+def test_the_null_part_follows_the_rule_in_its_order():
     margin = 0.5
-    assert null_part(comparison(0.8, 0.3, 1.2), margin)[0] == SUPPORTED
-    # Above 0 but the rank test does not put it above the null: cannot tell.
+    # Rule 1: above 0 and above the null by the rank test, even when smaller than δ.
+    assert null_part(comparison(0.8, 0.3, 1.2), margin) == (
+        SUPPORTED, "interval above 0, p above = 0.01"
+    )  # fmt: skip
+    word, reason = null_part(comparison(0.2, 0.1, 0.4), margin)
+    assert word == SUPPORTED and reason.endswith("smaller than δ = 0.50")
+    # Above 0 but the rank test does not put it above the null, and it reaches δ.
     word, reason = null_part(comparison(0.8, 0.3, 1.2, p_above=0.2), margin)
     assert word == CANNOT_TELL and "p above = 0.2" in reason
-    # The interval excludes a gain of the margin: not supported, below the null or not.
+    # Rule 2: the upper end below δ excludes a gain of one redraw's noise.
     word, reason = null_part(comparison(0.1, -0.2, 0.4), margin)
-    assert word == NOT_SUPPORTED and "upper end < δ = 0.50" in reason
+    assert word == NOT_SUPPORTED and reason.endswith("upper end < δ = 0.50")
     word, reason = null_part(comparison(-1.0, -1.5, -0.4), margin)
-    assert word == NOT_SUPPORTED and "below the null" in reason
-    # Holds both 0 and the margin.
+    assert word == NOT_SUPPORTED and reason.endswith("below the null")
+    # Rule 3: holds 0 and reaches δ; at δ itself it reaches it.
     assert null_part(comparison(0.3, -0.2, 0.7), margin)[0] == CANNOT_TELL
-    # The margin's edge is "cannot tell": the interval reaches a gain of the margin.
     assert null_part(comparison(0.2, -0.1, 0.5), margin)[0] == CANNOT_TELL
+    # The rule reads the numbers as printed: an upper end of 0.499 prints as δ's 0.50.
+    assert null_part(comparison(0.2, -0.1, 0.499), margin)[0] == CANNOT_TELL
+    # ... and a lower end of 0.004 prints as 0.00, not above 0.
+    assert null_part(comparison(0.3, 0.004, 0.6), margin)[0] == CANNOT_TELL
+    # Without δ only rule 1 can decide.
+    assert null_part(comparison(0.8, 0.3, 1.2), None)[0] == SUPPORTED
+    word, reason = null_part(comparison(0.1, -0.2, 0.4), None)
+    assert word == CANNOT_TELL and reason.startswith("no δ yet")
 
 
 def test_the_versus_part_and_the_claim():
     assert versus_part(1.0, 3.0, "TD3")[0] == SUPPORTED
     assert versus_part(-3.0, 0.0, "TD3")[0] == NOT_SUPPORTED
+    assert versus_part(-3.0, 0.004, "TD3")[0] == NOT_SUPPORTED  # prints as 0.00
     assert versus_part(-1.0, 2.0, "TD3")[0] == CANNOT_TELL
     assert combined(SUPPORTED, SUPPORTED) == SUPPORTED
     assert combined(SUPPORTED, CANNOT_TELL) == CANNOT_TELL
     assert combined(CANNOT_TELL, NOT_SUPPORTED) == NOT_SUPPORTED
-
-
-def test_the_margin_is_the_null_per_draw_sd():
-    # Seed 0: draws 0, 2 (differences -2, 2); seed 1: draws 1, 1 (0, 0): SD of [-2, 2, 0, 0].
-    null = {0: {None: 0.0, 1: 2.0}, 1: {None: 1.0, 1: 1.0}, 2: {None: 5.0}}
-    assert margin_of(null) == pytest.approx((8 / 3) ** 0.5)
-    assert margin_of({0: {None: 0.0}}) is None
 
 
 def test_claims_are_read_from_a_marker():
@@ -73,7 +84,7 @@ def test_claims_are_read_from_a_marker():
 @pytest.fixture
 def claim_sweep(tmp_path):
     """Six seeds: DynE-TD3 and two null draws; iso-TD3 3 above the null, iso-log-TD3 on it,
-    TD3 far below; iso-harmonic-TD3 on two seeds only."""
+    TD3 far below; iso-harmonic-TD3 on two seeds only; iso-enc-TD3 on a seed without a null."""
     for seed in range(6):
         base = -12.0 - 0.1 * seed
         for draw, offset in {None: 0.0, 1: 0.4, 2: -0.4}.items():
@@ -87,13 +98,15 @@ def claim_sweep(tmp_path):
         if seed < 2:
             write_run(tmp_path, "reacher_vertical", "dyne_td3", seed, [-60.0, base + 3.0],
                       kind="harmonic")  # fmt: skip
+    write_run(tmp_path, "reacher_vertical", "dyne_td3", 7, [-60.0, -9.0], kind="iso",
+              target="both")  # fmt: skip
     return find_runs([tmp_path])
 
 
 def test_the_verdict_table(claim_sweep):
     claims = (
         "iso-TD3: Fig. 4; iso-log-TD3: Fig. 4 log; iso-harmonic-TD3: two seeds; "
-        "iso-TD3 (ν_d=0.01): not run"
+        "iso-TD3 (ν_d=0.01): not run; iso-enc-TD3: elsewhere"
     )
     table = verdict_table(claim_sweep, claims, versus="TD3", reps=500)
     rows = {line.split(" | ")[1]: line.split(" | ") for line in table.splitlines() if " | " in line}
@@ -106,14 +119,42 @@ def test_the_verdict_table(claim_sweep):
     # Against TD3 (-20): 11 - 0.1 s over seeds 0-5.
     assert iso[5].startswith("+10.75 [") and iso[5].endswith("(n=6)")
     assert iso[6].startswith("**supported**")
-    # The null's per-draw SD: each draw minus the others' mean, 0 and ±0.6 on each of 6 seeds.
-    assert f"δ (the null's per-draw SD) = {(12 * 0.36 / 17) ** 0.5:.2f}." in table
+    # δ: draws 0 and ±0.4 around each seed's mean, 2 degrees of freedom a seed: sqrt(0.32 / 2).
+    assert "pooled within-seed SD of 18 null draws on 6 seeds) = 0.40." in table
     log = rows["iso-log-TD3"]
-    assert log[6].startswith("**not supported**: no gain as large as decoder noise")
+    assert log[6].startswith("**not supported**: no gain as large as one redrawn decoder's noise")
+    assert float(log[3].split(", ")[1].rstrip("]")) < 0.40
     harmonic = rows["iso-harmonic-TD3"]
     assert harmonic[2] == "2" and harmonic[6].startswith(f"**{CANNOT_TELL}**")
     assert "2 < 5 seeds" in harmonic[6]
     assert rows["iso-TD3 (ν_d=0.01)"][2:] == ["0", "-", "-", "-", "no runs yet |"]
+    assert rows["iso-enc-TD3"][6] == "no seed it shares with the null yet |"
+    # Against TD3 on 3 seeds only: a 3-seed interval decides nothing, however far apart.
+    fewer = [r for r in claim_sweep if not (r.variant == "TD3" and r.seed > 2)]
+    rows = {
+        line.split(" | ")[1]: line.split(" | ")
+        for line in verdict_table(fewer, "iso-TD3: Fig. 4", versus="TD3", reps=200).splitlines()
+        if " | " in line
+    }
+    assert (
+        rows["iso-TD3"][6].startswith(f"**{CANNOT_TELL}**") and "3 < 5 seeds" in rows["iso-TD3"][6]
+    )
     # Without a null there is nothing to judge against.
     plain = [run for run in claim_sweep if run.variant != "DynE-TD3 (null)"]
     assert verdict_table(plain, claims, reps=100) == ""
+
+
+@pytest.mark.parametrize(
+    ("claims", "versus", "message"),
+    [
+        ("DynE-TD3 (null): x", None, "is the null itself"),
+        ("DynE-TD3: x", None, "is the null itself"),
+        ("TD3 paper (v1): x", None, "is a published run"),
+        ("iso-TD3: x", "TD3 paper (v1)", "versus: TD3 paper (v1) is a published run"),
+    ],
+)
+def test_a_claim_that_cannot_be_judged_is_refused(claim_sweep, claims, versus, message):
+    published = Run(Path("p.csv"), "reacher_vertical", "TD3 paper (v1)", 0, np.array([0, 1000]),
+                    np.array([0.0, 1.0]), revision=PUBLISHED)  # fmt: skip
+    with pytest.raises(ResultsError, match=re.escape(message)):
+        verdict_table([*claim_sweep, published], claims, versus=versus, reps=10)

@@ -4,8 +4,11 @@
 # from the current directory (a frozen code copy, its venv active). A lane takes the next job as
 # soon as its own ends: a Hydra multirun of 3 or 5 seeds on 2 joblib workers leaves a core idle
 # for the odd seed's whole run (7 factors x 3 seeds: 14 rounds there, 11 here). Resumable: rerun
-# it, a finished run resumes at its last step and exits.
-#   LOG=$OUT/driver.log ./lanes.sh JOBFILE [LANES]
+# it, a finished run resumes at its last step and exits. A job line is split on whitespace and
+# passed as it is (no quotes, no expansion): overrides and paths must hold no spaces. Set
+# OMP_NUM_THREADS=1 (as the phase drivers do), else each lane's torch takes every core. Exits
+# non-zero when any job failed; each job's status is in the log.
+#   OMP_NUM_THREADS=1 LOG=$OUT/driver.log ./lanes.sh JOBFILE [LANES]
 set -uo pipefail
 JOBS=${1:?usage: LOG=FILE lanes.sh JOBFILE [LANES]}
 LANES=${2:-2}
@@ -18,7 +21,9 @@ run_one() {
   echo "$(date -u +%FT%TZ) start $dir" >> "$LOG"
   python "sota_scripts/$script.py" resume=true "hydra.run.dir=$dir" "${words[@]:2}" \
     >> "$dir.log" 2>&1
-  echo "$(date -u +%FT%TZ) end $dir rc=$?" >> "$LOG"
+  local rc=$?  # before any other command (a $(date) would reset it)
+  echo "$(date -u +%FT%TZ) end $dir rc=$rc" >> "$LOG"
+  return $rc
 }
 export -f run_one
 grep -v -e '^[[:space:]]*#' -e '^[[:space:]]*$' "$JOBS" \

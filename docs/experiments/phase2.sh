@@ -15,12 +15,13 @@ log() { echo "$(date -u +%FT%TZ) $*" >> "$LOG"; }
 
 # The study runs from the code that has its search space (iso.target in {decoder, both}).
 STUDY_CODE=${STUDY_CODE:?set STUDY_CODE to the frozen copy of the study commit}
-( . $RUNS/venv2/bin/activate; cd "$STUDY_CODE"
+( . "$RUNS/venv2/bin/activate" && cd "$STUDY_CODE" || exit 1
   log "start study ($STUDY_CODE)"
   python sota_scripts/dyne_td3.py -m "${common[@]}" hydra/sweeper=optuna_nu hydra.sweeper.n_jobs=2 \
     seed=100 total_steps=25000 "hydra.sweep.dir=$OUT/study" 'hydra.sweep.subdir=trial${hydra.job.num}' \
     >> "$OUT/study.log" 2>&1
-  log "end study rc=$?" )
+  rc=$?
+  log "end study rc=$rc" )
 
 # The ablation, DynE-SAC and TD3's longer runs from the sweep's code.
 jobs=$OUT/phase2.jobs
@@ -39,8 +40,9 @@ mkdir -p "$OUT/td3_150k"
 for seed in 0 1 2 3 4; do  # the originals stay at 50k
   [ -d "$OUT/td3_150k/seed$seed" ] || cp -a "$OUT/td3/seed$seed" "$OUT/td3_150k/seed$seed"
 done
-( . $RUNS/venv/bin/activate; cd $RUNS/code_aa6f8c3
+( . "$RUNS/venv/bin/activate" && cd "$RUNS/code_aa6f8c3" || exit 1
   log "start phase2 lanes"
   "$RUNS/lanes.sh" "$jobs"
-  log "end phase2 lanes rc=$?" )
+  rc=$?
+  log "end phase2 lanes rc=$rc (non-zero: a job failed, see its line above)" )
 log "phase2 done"

@@ -28,8 +28,8 @@ FACTORS
     echo "dyne_td3 $OUT/hopper_$profile/$agent/seed$seed env=hopper env/td3=$profile" \
          "total_steps=300000 agent=$agent seed=$seed"
   done; done; done; } > "$jobs"
-. $RUNS/venv2/bin/activate
-cd "$CODE"
+. "$RUNS/venv2/bin/activate" && cd "$CODE" || exit 1
 echo "$(date -u +%FT%TZ) start phase3 lanes ($CODE)" >> "$LOG"
 "$RUNS/lanes.sh" "$jobs"
-echo "$(date -u +%FT%TZ) phase3 done rc=$?" >> "$LOG"
+rc=$?
+echo "$(date -u +%FT%TZ) phase3 done rc=$rc (non-zero: a job failed, see its line above)" >> "$LOG"

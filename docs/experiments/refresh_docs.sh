@@ -19,7 +19,7 @@ group() {  # name, revision, plot options (up to --), run dirs
   if [ ${#dirs[@]} -eq 0 ]; then echo "skip $name: no runs yet"; return; fi
   python sota_scripts/plot.py "${dirs[@]}" --out docs --name "$name" "${options[@]}" --finished \
     --export "docs/curves/$name.csv" --geometry "docs/curves/${name}_geometry.csv" \
-    --revision "$revision" | grep '^left out' || true
+    --revision "$revision" | { grep '^left out' || true; }  # plot.py's failure still fails
   echo "$name: ${#dirs[@]} sweeps -> docs/curves/$name{,_geometry}.csv, docs/$name.png"
 }
 V=$RUNS/null26
@@ -29,7 +29,9 @@ group vertical_null_50k aa6f8c3 --steps 1000,9000,15000,24000,49000,50000 -- \
 # The same runs against all the env steps they used (the embedding's random steps first).
 python sota_scripts/plot.py docs/curves/vertical_null_50k.csv --interaction --out docs \
   --name vertical_null_50k_interaction --steps 50000,400000,450000 > /dev/null
-# These two only once their own runs exist (else they would plot the sweep's runs alone).
+# These two only once their own runs exist (else they would plot the sweep's runs alone). In
+# vertical_interaction's own .md the statistics keep the longest runs only (TD3 to 150k): its
+# comparison at equal interaction is RESULTS' curves table at chosen steps.
 if [ -d "$V/windows10000" ]; then
   group vertical_interaction aa6f8c3 --interaction --baseline TD3 -- \
     "$V/td3_150k" "$V/dyne_td3" "$V/windows10000" "$V/windows25000"

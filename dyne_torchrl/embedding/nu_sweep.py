@@ -93,23 +93,37 @@ def geometry_rows(
     return rows
 
 
+#: The latent error (whitened latent units) an acting ν may cost at most, and the fraction of
+#: the ν = 0 distortion it must leave at most (:func:`acting_nu`).
+MAX_LATENT_ERROR = 0.1
+ACTING_FRACTION = 0.5
+
+
+def own_measure(kind: str) -> str:
+    """The column of a kind's own distortion on data (``relaxed`` is measured as ``iso``)."""
+    return f"data/{'iso' if kind == 'relaxed' else kind}"
+
+
 def acting_nu(
-    rows: Sequence[dict[str, Any]], max_latent_error: float = 0.1
+    rows: Sequence[dict[str, Any]], max_latent_error: float = MAX_LATENT_ERROR
 ) -> dict[str, float | None]:
     """Per kind, the smallest ``nu`` whose own data distortion (iso for ``iso``, ...) is at most
-    half the ``nu = 0`` row's with a latent error at most ``max_latent_error`` (in whitened
-    latent units; None when no ``nu`` qualifies). Means over seeds."""
-    means = _means(rows)
+    :data:`ACTING_FRACTION` of the ``nu = 0`` row's with a latent error at most
+    ``max_latent_error`` (in whitened latent units; None when no ``nu`` qualifies). Means over
+    seeds. A ``ValueError`` when the rows have no ``nu = 0`` row to compare with."""
+    means = mean_rows(rows)
+    if ("none", 0.0) not in means:
+        raise ValueError("The sweep's rows have no nu = 0 row (kind none) to compare with.")
     zero = means[("none", 0.0)]
     chosen: dict[str, float | None] = {}
     for kind in dict.fromkeys(row["kind"] for row in rows if row["kind"] != "none"):
-        measure = f"data/{'iso' if kind == 'relaxed' else kind}"
+        measure = own_measure(kind)
         chosen[kind] = next(
             (
                 nu
                 for (k, nu), row in sorted(means.items(), key=lambda item: item[0][1])
                 if k == kind
-                and row[measure] <= 0.5 * zero[measure]
+                and row[measure] <= ACTING_FRACTION * zero[measure]
                 and row["latent_error"] <= max_latent_error
             ),
             None,
@@ -117,7 +131,8 @@ def acting_nu(
     return chosen
 
 
-def _means(rows: Sequence[dict[str, Any]]) -> dict[tuple[str, float], dict[str, float]]:
+def mean_rows(rows: Sequence[dict[str, Any]]) -> dict[tuple[str, float], dict[str, float]]:
+    """``{(kind, nu): {column: mean over the rows' seeds}}``, in the rows' order."""
     groups: dict[tuple[str, float], list[dict[str, Any]]] = {}
     for row in rows:
         groups.setdefault((row["kind"], row["nu"]), []).append(row)
@@ -159,7 +174,7 @@ def plot_rows(rows: Sequence[dict[str, Any]], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    means = _means(rows)
+    means = mean_rows(rows)
     zero = means[("none", 0.0)]
     kinds = list(dict.fromkeys(row["kind"] for row in rows if row["kind"] != "none"))
     # A decoder sweep shows how far the map moved; an encoder sweep (no nu = 0 decoder to
