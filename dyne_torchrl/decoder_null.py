@@ -69,13 +69,14 @@ def null_scores(
     members = {null_variant(baseline), *([baseline] if include_baseline else [])}
     complete, _ = complete_runs(runs, env)
     null: Null = {}
-    for run in sorted(complete, key=lambda r: (r.seed, _draw_order(r.decoder_seed))):
+    for run in sorted(complete, key=lambda r: (r.seed, draw_order(r.decoder_seed))):
         if run.variant in members:
             null.setdefault(run.seed, {})[run.decoder_seed] = score(run)
     return null
 
 
-def _draw_order(decoder_seed: int | None) -> int:
+def draw_order(decoder_seed: int | None) -> int:
+    """The order of null draws: the baseline's own decoder first, then by decoder seed."""
     return -1 if decoder_seed is None else decoder_seed
 
 
@@ -254,7 +255,7 @@ def null_rows(
             continue
         if found := compare_with_null(values, draws, seed, reps):
             rows.append((variant, found, float(np.mean([values[s] for s in found.ranks]))))
-    for draw in sorted({d for ds in null.values() for d in ds}, key=_draw_order):
+    for draw in sorted({d for ds in null.values() for d in ds}, key=draw_order):
         values, others = leave_one_out(null, draw)
         if found := compare_with_null(values, others, seed, reps):
             rows.append((_draw_name(baseline, draw), found, float(np.mean([*values.values()]))))

@@ -35,6 +35,7 @@ from dyne_torchrl.checkpoint import atomic_file
 from dyne_torchrl.curve_table import DEFAULT_STEPS, markdown_table
 from dyne_torchrl.curves import learning_curves, plot_curves
 from dyne_torchrl.decoder_null import null_table
+from dyne_torchrl.null_plot import plot_null_effects
 from dyne_torchrl.run_geometry import DEFAULT_FIGURES, geometry_table, read_geometry
 from dyne_torchrl.runs import Run, load_runs, shifted, truncated
 from dyne_torchrl.scores import run_score
@@ -138,7 +139,11 @@ def summarize_runs(
     text = header + markdown_table(curves, steps, anchors=anchors) + stats
     text += statistics_table(runs, baseline, reps=reps, include_untrained=include_untrained)
     if nulls := null_table(runs, baseline, reps=reps, include_untrained=include_untrained):
-        text += f"\n## Against the decoder-noise null\n\n{nulls}"
+        effects = plot_null_effects(
+            runs, Path(out_dir) / f"{name}-null.png", baseline, include_untrained, reps=reps
+        )
+        drawn = f"![effects against the null]({effects.name})\n\n" if effects else ""
+        text += f"\n## Against the decoder-noise null\n\n{drawn}{nulls}"
     with atomic_file(table, ".tmp.md") as tmp:
         tmp.write_text(text)
     return png, table

@@ -39,6 +39,7 @@ LAYERS = [
         "scores",
         "aggregates",
         "decoder_null",
+        "null_plot",
         "verdicts",
         "sweep_table",
         "run_geometry",

@@ -163,3 +163,24 @@ def test_published_runs_are_not_compared_with_a_null_by_seed(null_sweep):
                     np.array([-50.0, 5.0]), revision=PUBLISHED)  # fmt: skip
     table = null_table([*find_runs([root]), published], reps=100)
     assert "TD3 paper (v1)" not in table and "| iso-TD3 |" in table
+
+
+def test_the_effects_plot_rows_are_each_seed_against_its_null(null_sweep, tmp_path):
+    from dyne_torchrl.null_plot import effect_rows, plot_null_effects
+
+    root, _ = null_sweep
+    runs = find_runs([root])
+    rows = {name: rest for name, *rest in effect_rows(runs, "reacher_vertical", reps=100)}
+    # iso-TD3 scores -9 and -10 against null means -11.5 and -13 (four draws each).
+    per_seed, effect, low, high = rows["iso-TD3"]
+    assert per_seed == pytest.approx([2.5, 3.0]) and effect == pytest.approx(2.75)
+    assert low <= effect <= high
+    # The baseline's own decoder against the other three draws of its seed.
+    own = rows["DynE-TD3, own decoder"][0]
+    assert own == pytest.approx([-12 + 34 / 3, -14 + 38 / 3])
+    assert "DynE-TD3 (null)" not in rows and "null, decoder seed 3" in rows
+    png = plot_null_effects(runs, tmp_path / "null.png", reps=100)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    no_null = [r for r in runs if r.variant != "DynE-TD3 (null)"]
+    assert plot_null_effects(no_null, tmp_path / "none.png", reps=100) is None
+    assert not (tmp_path / "none.png").exists()
