@@ -14,6 +14,10 @@ A null draw (``embedding.decoder_seed`` at ν = 0) records no move; its |Δa| is
 against its seed's own DynE-TD3 decoder on the same box sample
 (:func:`~dyne_torchrl.embedding.diagnostics.box_sample`): how far redrawing the decoder alone
 moves the map, the yardstick for a regularized decoder's |Δa|.
+
+The box a decoder records is ``agent.latent_box=max``'s, ``[-max_e, max_e]^d``; a run whose actor
+acts in the data's quantile box (``agent.latent_box=quantile``) gets its ``actor_box/*`` figures
+measured here on that box (the same unit sample, scaled), the others copy the recorded box's.
 """
 
 from __future__ import annotations
@@ -43,6 +47,8 @@ FIGURES = (
     "data/cond_median",
     "box/iso",
     "box/cond_median",
+    "actor_box/iso",
+    "actor_box/cond_median",
     "latent_error",
     "action_norm",
     "delta_action_mean",
@@ -58,6 +64,8 @@ HEADINGS = {
     "data/cond_median": "cond. median, data",
     "box/iso": "iso distortion, box",
     "box/cond_median": "cond. median, box",
+    "actor_box/iso": "iso distortion, actor's box",
+    "actor_box/cond_median": "cond. median, actor's box",
     "latent_error": "latent error",
     "action_norm": "action norm",
     "delta_action_mean": "mean \\|Δa\\| vs ν = 0",
@@ -67,8 +75,8 @@ HEADINGS = {
 DEFAULT_FIGURES = (
     "data/iso",
     "data/cond_median",
-    "box/iso",
-    "box/cond_median",
+    "actor_box/iso",
+    "actor_box/cond_median",
     "data/harmonic",
     "delta_action_mean",
 )
@@ -178,6 +186,37 @@ def redraw_delta(artifact: Path, reference: Path) -> tuple[float, float]:
     return float(delta.mean()), float(delta.max())
 
 
+def actor_box_figures(run: Run, artifact: Path, figures: dict[str, float]) -> dict[str, float]:
+    """``actor_box/iso`` and ``actor_box/cond_median``: the decoder's distortion and median
+    condition number on the box the run's actor acts in (the recorded box's for
+    ``agent.latent_box=max``)."""
+    config = OmegaConf.load(Path(run.path) / ".hydra" / "config.yaml")
+    if OmegaConf.select(config, "agent.latent_box", default="max") != "quantile":
+        return {
+            "actor_box/iso": figures["box/iso"],
+            "actor_box/cond_median": figures["box/cond_median"],
+        }
+    import torch
+
+    from dyne_torchrl.embedding.artifact import LATENT_QUANTILES
+    from dyne_torchrl.embedding.diagnostics import box_sample, map_figures
+    from dyne_torchrl.modules.latent_box import LatentBox
+
+    if not (artifact / LATENT_QUANTILES).is_file():
+        raise ResultsError(
+            f"{run_label(run)} acts in the quantile box, but its decoder {artifact} stores no "
+            f"{LATENT_QUANTILES} (an artifact older than the setting): its box is not known here."
+        )
+    decoder = _load_decoder(artifact)
+    decoder.latent_quantiles.copy_(torch.load(artifact / LATENT_QUANTILES, weights_only=True))
+    quantile = float(OmegaConf.select(config, "agent.latent_quantile", default=0.99))
+    box = LatentBox.from_decoder(decoder, "quantile", quantile)
+    with torch.no_grad():
+        points = box_sample(decoder.embed_dim, box.half_width, torch.device("cpu"), box.center)
+    found = map_figures(decoder, {"actor_box": points})
+    return {name: found[name] for name in ("actor_box/iso", "actor_box/cond_median")}
+
+
 def write_geometry(
     runs: Sequence[Run], path: str | os.PathLike, revision: str = "", baseline: str = "DynE-TD3"
 ) -> Path:
@@ -205,6 +244,7 @@ def write_geometry(
         if (artifact := decoder_artifact(run)) is None:
             continue
         figures = decoder_figures(artifact)
+        figures |= actor_box_figures(run, artifact, figures)
         reference = own.get((run.env, run.seed))
         if run.decoder_seed is not None and math.isnan(figures["delta_action_mean"]) and reference:
             figures["delta_action_mean"], figures["delta_action_max"] = redraw_delta(
@@ -269,9 +309,10 @@ def geometry_table(
     lines = [
         "The decoder each variant's runs acted through (its artifact's geometry.json): mean over "
         "the runs' decoders [min, max]; data = the encoder's latents of the dataset, box = "
-        "uniform over the latent box the actor acts in; |Δa| = mean or max |d(w) - d_0(w)| over "
-        "the box against the same seed's ν = 0 decoder (a null draw: against its seed's own "
-        "DynE-TD3 decoder), actions in [-1, 1]."
+        "uniform over the latent box [-max_e, max_e]^d; actor's box = the box the run's actor "
+        "acts in (that one, or the data's quantile box of agent.latent_box=quantile); |Δa| = mean "
+        "or max |d(w) - d_0(w)| over the box against the same seed's ν = 0 decoder (a null draw: "
+        "against its seed's own DynE-TD3 decoder), actions in [-1, 1]."
     ]
     for env in dict.fromkeys(str(row["env"]) for row in rows):
         mine = [row for row in rows if row["env"] == env]

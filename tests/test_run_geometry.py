@@ -11,6 +11,7 @@ from dyne_torchrl.cache import MANIFEST, file_checksums
 from dyne_torchrl.report import regenerate
 from dyne_torchrl.run_geometry import (
     FIGURES,
+    actor_box_figures,
     decoder_artifact,
     geometry_table,
     read_geometry,
@@ -161,3 +162,49 @@ def test_a_null_draw_is_measured_against_its_seed_own_decoder(tmp_path):
     assert by_draw["1"]["delta_action_max"] == pytest.approx(float(delta.max()))
     assert by_draw["1"]["delta_action_mean"] > 0
     assert redraw_delta(own, own) == (0.0, 0.0)  # a decoder against itself moves nothing
+
+
+def test_a_quantile_box_run_is_measured_on_the_box_its_actor_acts_in(tmp_path):
+    import torch
+    from omegaconf import OmegaConf
+
+    from dyne_torchrl.embedding.artifact import LATENT_QUANTILES
+    from dyne_torchrl.embedding.diagnostics import box_sample, map_figures
+    from dyne_torchrl.modules.latent_box import QUANTILE_RESOLUTION, quantile_rows
+
+    cache, sweep = tmp_path / "cache", tmp_path / "sweep"
+    path, decoder = decoder_artifact_with_weights(cache, "decoder-q", 0)
+    # A table whose q = 0.99 rows bound the box at [-1.5, 1.5] (the max box) in dimension 0 and
+    # at [0, 0.5] in dimension 1.
+    table = torch.zeros(QUANTILE_RESOLUTION + 1, 2)
+    table[:, 0] = torch.linspace(-1.6, 1.6, QUANTILE_RESOLUTION + 1)
+    low, high = quantile_rows(0.99)
+    table[low, 0], table[high, 0] = -1.5, 1.5
+    table[low, 1], table[high, 1] = 0.0, 0.5
+    torch.save(table, path / LATENT_QUANTILES)
+    manifest = json.loads((path / MANIFEST).read_text())
+    manifest["files"] = file_checksums(path)
+    (path / MANIFEST).write_text(json.dumps(manifest))
+    runs = {}
+    for box in ("max", "quantile"):
+        run = write_run(sweep / box, "reacher_vertical", "dyne_td3", 0, [-50.0, -12.0])
+        config = OmegaConf.load(run / ".hydra" / "config.yaml")
+        OmegaConf.update(config, "agent.latent_box", box)
+        OmegaConf.update(config, "agent.latent_quantile", 0.99)
+        OmegaConf.save(config, run / ".hydra" / "config.yaml")
+        log_decoder(run, path)
+        runs[box] = find_runs([sweep / box])[0]
+    recorded = {"box/iso": 1.0, "box/cond_median": 1.0}  # the fixture's geometry.json
+    assert actor_box_figures(runs["max"], path, recorded) == {
+        "actor_box/iso": 1.0, "actor_box/cond_median": 1.0
+    }  # fmt: skip
+    found = actor_box_figures(runs["quantile"], path, recorded)
+    # The unit sample scaled to [-1.5, 1.5] x [0, 0.5]: half widths (1.5, 0.25), centre (0, 0.25).
+    with torch.no_grad():
+        unit = box_sample(2, 1.0, torch.device("cpu"))
+        points = unit * torch.tensor([1.5, 0.25]) + torch.tensor([0.0, 0.25])
+    expected = map_figures(decoder, {"actor_box": points})
+    assert found["actor_box/iso"] == pytest.approx(expected["actor_box/iso"])
+    assert found["actor_box/cond_median"] == pytest.approx(expected["actor_box/cond_median"])
+    full = map_figures(decoder, {"box": box_sample(2, torch.tensor(1.5), torch.device("cpu"))})
+    assert found["actor_box/iso"] != pytest.approx(full["box/iso"])  # another box, other figures

@@ -47,14 +47,20 @@ def map_jacobian(map_module: TensorDictModule, points: Tensor) -> tuple[Tensor, 
     return jacobian(lambda point: map_module.module(point.unsqueeze(0)).reshape(-1), points)
 
 
-def box_sample(dim: int, bound: float | Tensor, device: torch.device) -> Tensor:
-    """The fixed sample of ``[-bound, bound]^dim`` (``SAMPLE_SIZE`` points, seed ``BOX_SEED``)."""
+def box_sample(
+    dim: int, bound: float | Tensor, device: torch.device, center: Tensor | None = None
+) -> Tensor:
+    """The fixed sample of ``[-bound, bound]^dim`` (``SAMPLE_SIZE`` points, seed ``BOX_SEED``),
+    shifted by ``center`` when given (a :class:`~dyne_torchrl.modules.latent_box.LatentBox`'s
+    ``half_width`` and ``center``: the same unit points in every box)."""
     generator = torch.Generator().manual_seed(BOX_SEED)
     unit = 2 * torch.rand(SAMPLE_SIZE, dim, generator=generator) - 1
-    return (unit * torch.as_tensor(bound, dtype=unit.dtype)).to(device)
+    points = unit * torch.as_tensor(bound, dtype=unit.dtype)
+    return (points if center is None else points + center.to(unit.dtype)).to(device)
 
 
-def _summaries(map_module: TensorDictModule, samples: dict[str, Tensor], **metrics) -> dict:
+def map_figures(map_module: TensorDictModule, samples: dict[str, Tensor], **metrics) -> dict:
+    """``<where>/<figure>``: :func:`geometry_summary` of the map at each named sample."""
     figures = {}
     for where, points in samples.items():
         _, J = map_jacobian(map_module, points)
@@ -78,7 +84,7 @@ def encoder_geometry(
     data = action_sequences[:SAMPLE_SIZE].flatten(1)
     samples = {"data": data, "box": box_sample(data.shape[-1], bound, data.device)}
     # The Jacobian of a Flatten-led stack is taken on flat points; torch.func sees the shape.
-    return _summaries(encoder_mean, samples)
+    return map_figures(encoder_mean, samples)
 
 
 @torch.no_grad()
@@ -110,7 +116,7 @@ def decoder_geometry(
     windows = TensorDict({encoder_mean.in_keys[0]: actions}, batch_size=actions.shape[:1])
     latents = decoder.whiten(encoder_mean(windows).get(encoder_mean.out_keys[0]))
     box = box_sample(decoder.embed_dim, decoder.max_embedding, latents.device)
-    figures = _summaries(decoder, {"data": latents, "box": box}, metric_in=metric_in)
+    figures = map_figures(decoder, {"data": latents, "box": box}, metric_in=metric_in)
     decoded = decoder.module(latents)
     reencoded = TensorDict({encoder_mean.in_keys[0]: decoded}, batch_size=[len(decoded)])
     reencoded = decoder.whiten(encoder_mean(reencoded).get(encoder_mean.out_keys[0]))
