@@ -7,4 +7,5 @@ export RUNS=${RUNS:?set RUNS, e.g. RUNS=$HOME/runs}
 cd "$RUNS"
 ./sweep26.sh
 STUDY_CODE=$(cat "$RUNS/NEW_CODE") ./phase2.sh
+./tuned26.sh  # issue 26's tuned reruns before issue 28's long runs
 CODE28=$(cat "$RUNS/NEW_CODE") ./phase3.sh
