@@ -28,7 +28,7 @@ import numpy as np
 from dyne_torchrl.anchors import PUBLISHED
 from dyne_torchrl.curve_table import few_seeds_caveat
 from dyne_torchrl.curves import bootstrap_ci
-from dyne_torchrl.runs import Run, run_label
+from dyne_torchrl.runs import Run, published_variants, run_label
 from dyne_torchrl.scores import (
     complete_runs,
     final_return,
@@ -196,7 +196,7 @@ def statistics_table(
         improvement = probability_of_improvement(scores, baseline, seed, reps)
         # Published runs share no dataset or episodes with ours, or a seed number's meaning with
         # another publication's: no pairs with them (P(X > Y) and the IQMs still compare).
-        published = {r.variant for r in runs if r.env == env and r.revision == PUBLISHED}
+        published = published_variants(runs, env)
         paired = {} if baseline in published else paired_difference(scores, baseline, seed, reps)
         paired = {variant: d for variant, d in paired.items() if variant not in published}
         lines += ["", f"### {env_title(env)}", ""]

@@ -32,10 +32,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from dyne_torchrl.aggregates import CONFIDENCE, REPS
-from dyne_torchrl.anchors import PUBLISHED
 from dyne_torchrl.config.naming import null_variant
 from dyne_torchrl.curve_table import count_span, few_seeds_caveat
-from dyne_torchrl.runs import Run
+from dyne_torchrl.runs import Run, published_variants
 from dyne_torchrl.scores import complete_runs, run_score, score_description, scores_by_variant
 from dyne_torchrl.variants import env_title
 
@@ -248,7 +247,7 @@ def null_rows(
     the null, then of every null draw against the others of its seed."""
     draws = draw_lists(null)
     # Published runs share no seed's dataset or decoder: they are not compared by seed.
-    published = {r.variant for r in runs if r.env == env and r.revision == PUBLISHED}
+    published = published_variants(runs, env)
     rows = []
     for variant, values in scores_by_variant(runs, env, score).items():
         if variant in members | published:

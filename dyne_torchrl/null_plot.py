@@ -18,7 +18,6 @@ from pathlib import Path
 import numpy as np
 
 from dyne_torchrl.aggregates import REPS
-from dyne_torchrl.anchors import PUBLISHED
 from dyne_torchrl.checkpoint import atomic_file
 from dyne_torchrl.config.naming import null_variant
 from dyne_torchrl.decoder_null import (
@@ -30,7 +29,7 @@ from dyne_torchrl.decoder_null import (
     leave_one_out,
     null_scores,
 )
-from dyne_torchrl.runs import Run
+from dyne_torchrl.runs import Run, published_variants
 from dyne_torchrl.scores import run_score, scores_by_variant
 from dyne_torchrl.variants import env_title
 
@@ -55,7 +54,7 @@ def effect_rows(
             rows.append((name, per_seed, found.effect, found.low, found.high))
     draws = draw_lists(null)
     members = {baseline, null_variant(baseline)}
-    members |= {r.variant for r in runs if r.env == env and r.revision == PUBLISHED}
+    members |= published_variants(runs, env)
     for variant, values in scores_by_variant(runs, env, score).items():
         if variant in members or not (found := compare_with_null(values, draws, seed, reps)):
             continue

@@ -36,7 +36,7 @@ from omegaconf import OmegaConf
 from dyne_torchrl.cache import MANIFEST, ArtifactError, verify_checksums
 from dyne_torchrl.checkpoint import atomic_file
 from dyne_torchrl.embedding.artifact import GEOMETRY
-from dyne_torchrl.runs import Run, file_order, run_label
+from dyne_torchrl.runs import Run, file_order, read_rows, require_revision, run_label
 from dyne_torchrl.variants import ResultsError, env_title, variant_sort_key
 
 #: The decoder figures a geometry file keeps (a decoder's ``geometry.json`` keys).
@@ -155,20 +155,12 @@ def decoder_figures(artifact: Path) -> dict[str, float]:
 def _load_decoder(artifact: Path):
     """The decoder of a (checked) artifact, on the CPU, from its settings and state dict."""
     # Imported here: the tables read geometry files and need no torch.
-    from dyne_torchrl.embedding.artifact import load_state
-    from dyne_torchrl.modules.action_embedding import ActionDecoder
+    from dyne_torchrl.embedding.artifact import load_decoder_artifact
 
     manifest = json.loads((artifact / MANIFEST).read_text())
+    # The artifact's saved settings hold the k, hidden and dec_layers the loader reads.
     settings = OmegaConf.load(artifact / "config.yaml")
-    info = manifest["info"]
-    decoder = ActionDecoder(
-        info["action_dim"],
-        int(settings.k),
-        info["embed_dim"],
-        hidden=int(settings.hidden),
-        layers=int(settings.dec_layers),
-    )
-    load_state(decoder, artifact / "decoder.pt", "cpu")
+    decoder, _, _ = load_decoder_artifact(artifact, manifest, settings, "cpu")
     return decoder
 
 
@@ -224,11 +216,7 @@ def write_geometry(
     a null draw's |Δa| against its seed's ``baseline`` decoder; a DynE run that logged no
     decoder (e.g. read from a curves file) is a :class:`ResultsError` before anything is
     written."""
-    if nameless := [run_label(run) for run in runs if not (run.revision or revision)]:
-        raise ResultsError(
-            f"No code revision for {', '.join(nameless)}: a run directory does not record it; "
-            "name the commit the runs came from (--revision)."
-        )
+    require_revision(runs, revision)
     if missing := missing_geometry(runs):
         raise ResultsError(
             f"No decoder artifact in the log of {', '.join(missing)}: --geometry reads the runs' "
@@ -266,18 +254,7 @@ def write_geometry(
 
 def read_geometry(path: str | os.PathLike) -> list[dict[str, object]]:
     """The rows of a geometry file, figures as floats (NaN where empty)."""
-    path = Path(path)
-    try:
-        with open(path, newline="") as handle:
-            reader = csv.DictReader(handle)
-            if tuple(reader.fieldnames or ()) != COLUMNS:
-                raise ResultsError(
-                    f"{path} is not a geometry file (columns {reader.fieldnames}, expected "
-                    f"{list(COLUMNS)}); write it with plot.py --geometry."
-                )
-            rows = list(reader)
-    except OSError as err:
-        raise ResultsError(f"Cannot read the geometry file {path} ({err}).") from err
+    rows = read_rows(path, COLUMNS, "geometry", "write it with plot.py --geometry")
     try:
         return [
             {

@@ -220,12 +220,7 @@ def write_curves(runs: Sequence[Run], path: str | os.PathLike, revision: str = "
             f"{', '.join(running)} short of its total_steps: a curves file holds finished runs "
             "(plot.py --finished leaves the others out)."
         )
-    missing = [run_label(run) for run in runs if not (run.revision or revision)]
-    if missing:
-        raise ResultsError(
-            f"No code revision for {', '.join(missing)}: a run directory does not record it; "
-            "name the commit the runs came from (--revision)."
-        )
+    require_revision(runs, revision)
     with atomic_file(path, ".tmp.csv") as tmp, open(tmp, "w", newline="") as handle:
         writer = csv.writer(handle, lineterminator="\n")
         writer.writerow(CURVE_COLUMNS)
@@ -252,19 +247,44 @@ def file_order(run: Run) -> tuple:
     return (env_order(run.env), variant_sort_key(run.variant), run.seed, draw)
 
 
-def read_curves(path: str | os.PathLike) -> list[Run]:
-    """The runs of a curves file (:func:`write_curves`), in its order."""
+def published_variants(runs: Sequence[Run], env: str | None = None) -> set[str]:
+    """The variants of the published runs among ``runs`` (of ``env``, if given): other code on
+    another task version, which no seed pairs with ours."""
+    return {r.variant for r in runs if r.revision == PUBLISHED and env in (None, r.env)}
+
+
+def require_revision(runs: Sequence[Run], revision: str) -> None:
+    """A :class:`ResultsError` naming the runs that neither record a code revision nor get one."""
+    if missing := [run_label(run) for run in runs if not (run.revision or revision)]:
+        raise ResultsError(
+            f"No code revision for {', '.join(missing)}: a run directory does not record it; "
+            "name the commit the runs came from (--revision)."
+        )
+
+
+def read_rows(
+    path: str | os.PathLike, columns: Sequence[str], what: str, fix: str = ""
+) -> list[dict[str, str]]:
+    """The rows of a CSV whose header must be ``columns`` (a ``what`` file), as dicts; an
+    unreadable file or another header is a :class:`ResultsError` naming it (and ``fix``)."""
     path = Path(path)
     try:
         with open(path, newline="") as handle:
             reader = csv.DictReader(handle)
-            if tuple(reader.fieldnames or ()) != CURVE_COLUMNS:
+            if tuple(reader.fieldnames or ()) != tuple(columns):
                 raise ResultsError(
-                    f"{path} is not a curves file: its header is not {','.join(CURVE_COLUMNS)}."
+                    f"{path} is not a {what} file: its header is not {','.join(columns)}"
+                    f"{'; ' + fix if fix else ''}."
                 )
-            rows = list(enumerate(reader, start=2))
+            return list(reader)
     except OSError as err:
-        raise ResultsError(f"Cannot read the curves file {path} ({err}).") from err
+        raise ResultsError(f"Cannot read the {what} file {path} ({err}).") from err
+
+
+def read_curves(path: str | os.PathLike) -> list[Run]:
+    """The runs of a curves file (:func:`write_curves`), in its order."""
+    rows = list(enumerate(read_rows(path, CURVE_COLUMNS, "curves"), start=2))
+    path = Path(path)
     groups: dict[tuple, list[tuple[int, float]]] = {}
     for line, row in rows:
         try:

@@ -36,7 +36,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from dyne_torchrl.aggregates import CONFIDENCE, REPS, paired_difference
-from dyne_torchrl.anchors import PUBLISHED
 from dyne_torchrl.config.naming import null_variant
 from dyne_torchrl.curve_table import few_seeds_caveat
 from dyne_torchrl.decoder_null import (
@@ -47,7 +46,7 @@ from dyne_torchrl.decoder_null import (
     has_redraws,
     null_scores,
 )
-from dyne_torchrl.runs import Run
+from dyne_torchrl.runs import Run, published_variants
 from dyne_torchrl.scores import run_score, score_description, scores_by_variant
 from dyne_torchrl.variants import ResultsError, env_title
 
@@ -163,7 +162,7 @@ def _cells(
 
 
 def _check_claims(claims: Sequence[Claim], runs: Sequence[Run], baseline: str, versus) -> None:
-    published = {run.variant for run in runs if run.revision == PUBLISHED}
+    published = published_variants(runs)
     for claim in claims:
         if claim.variant in (baseline, null_variant(baseline)):
             raise ResultsError(

@@ -132,6 +132,7 @@ def decoder_artifact_with_weights(cache, name, seed):
     torch.save(decoder.state_dict(), path / "decoder.pt")
     OmegaConf.save(OmegaConf.create({"k": 4, "hidden": 16, "dec_layers": 1}), path / "config.yaml")
     (path / "geometry.json").write_text(json.dumps(dict.fromkeys(FIGURES[:-2], 1.0)))
+    (path / "metrics.json").write_text("{}")  # every artifact holds its training figures
     manifest = {
         "files": file_checksums(path),
         "info": {"action_dim": 2, "embed_dim": 2},
