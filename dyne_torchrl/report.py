@@ -39,9 +39,10 @@ from dyne_torchrl.null_plot import plot_null_effects
 from dyne_torchrl.run_geometry import DEFAULT_FIGURES, geometry_table, read_geometry
 from dyne_torchrl.runs import Run, load_runs, shifted, truncated
 from dyne_torchrl.scores import run_score
+from dyne_torchrl.study import read_study_csv, study_summary
 from dyne_torchrl.sweep_table import read_sweep, sweep_table
 from dyne_torchrl.variants import ResultsError
-from dyne_torchrl.verdicts import verdict_table
+from dyne_torchrl.verdicts import parse_claims, tuned_claims, verdict_table
 
 #: The x-axis label of curves whose DynE runs start after their embedding's random steps.
 INTERACTION_LABEL = "environment steps, the embedding's random steps included"
@@ -174,6 +175,8 @@ OPTION_TYPES: dict[str, Callable[[str], object]] = {
     "include_untrained": _flag,
     "include_baseline": _flag,
     "claims": str,
+    "study": str,
+    "top": int,
     "versus": str,
     "figures": lambda text: text.split(","),
 }
@@ -183,9 +186,19 @@ TABLE_OPTIONS = {
     "curves": (*_COMMON, "steps", "interaction", "anchors"),
     "statistics": (*_COMMON, "baseline", "reps", "seed", "include_untrained"),
     "null": (*_COMMON, "baseline", "reps", "seed", "include_untrained", "include_baseline"),
-    "verdict": (*_COMMON, "claims", "baseline", "versus", "reps", "seed", "include_untrained"),
+    "verdict": (
+        *_COMMON,
+        "claims",
+        "study",
+        "baseline",
+        "versus",
+        "reps",
+        "seed",
+        "include_untrained",
+    ),
     "sweep": ("source",),  # a ν sweep's CSV (sota_scripts/nu_sweep.py), not a curves file
     "geometry": ("source", "env", "figures"),  # a geometry file (plot.py --geometry)
+    "study": ("source", "top"),  # a ν study's CSV (sota_scripts/study.py)
 }
 
 OPENING = re.compile(r"<!-- table:([\w.-]+)")
@@ -211,8 +224,11 @@ def marker_options(name: str, text: str) -> dict[str, object]:
             f"table {name}: a {kind} table takes source= {'and ' + others if others else 'only'}"
             f"{'; not ' + ', '.join(unknown) if unknown else ''}."
         )
-    if kind == "verdict" and "claims" not in words:
-        raise ResultsError(f'table {name}: a verdict table needs claims="VARIANT: LABEL; ...".')
+    if kind == "verdict" and not {"claims", "study"} & set(words):
+        raise ResultsError(
+            f'table {name}: a verdict table needs claims="VARIANT: LABEL; ..." or study=CSV (the '
+            "best of each kind of a ν study) or both."
+        )
     try:
         options = {key: OPTION_TYPES[key](value) for key, value in words.items()}
     except ValueError as err:
@@ -228,6 +244,9 @@ def marked_table(options: dict[str, object], base: Path) -> str:
     if kind == "sweep":
         rows = [row for source in sources for row in read_sweep(base / source)]
         return f"From {', '.join(sources)}. " + sweep_table(rows)
+    if kind == "study":
+        trials = [trial for source in sources for trial in read_study_csv(base / source)]
+        return f"From {', '.join(sources)}. " + study_summary(trials, options.get("top", 10))
     if kind == "geometry":
         rows = [row for source in sources for row in read_geometry(base / source)]
         if (env := options.pop("env", None)) is not None:
@@ -253,7 +272,10 @@ def marked_table(options: dict[str, object], base: Path) -> str:
     if kind == "statistics":
         return header + statistics_table(runs, **options)
     if kind == "verdict":
-        return header + verdict_table(runs, **options)
+        claims = parse_claims(str(options.pop("claims"))) if "claims" in options else []
+        if (study := options.pop("study", None)) is not None:
+            claims += tuned_claims(read_study_csv(base / study))
+        return header + verdict_table(runs, claims, **options)
     return header + null_table(runs, **options)
 
 

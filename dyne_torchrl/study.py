@@ -22,8 +22,9 @@ import yaml
 from omegaconf import OmegaConf
 
 from dyne_torchrl.checkpoint import EVAL_LOG, atomic_file
+from dyne_torchrl.config.naming import ISO_NAMES, TARGET_NAMES, variant_name
 from dyne_torchrl.objectives.iso_settings import ISO_TARGETS
-from dyne_torchrl.runs import read_run
+from dyne_torchrl.runs import read_rows, read_run
 from dyne_torchrl.scores import learning_score
 from dyne_torchrl.variants import ResultsError
 
@@ -102,6 +103,19 @@ class Trial:
         coeffs = {"decoder": self.nu_d, "encoder": self.nu_e}
         used = [f"iso.{map_}_coeff={coeffs[map_]:g}" for map_ in TARGET_COEFFS[self.target]]
         return " ".join([f"iso={self.kind}", f"iso.target={self.target}", *used])
+
+    def variant(self) -> str:
+        """The variant name of the trial's settings as DynE-TD3 runs them
+        (:func:`~dyne_torchrl.config.naming.variant_name`): the name its reruns on the reported
+        seeds carry in the curves files, e.g. ``iso-log-enc-TD3 (ν_d=0.0123, ν_e=0.0004)``. The
+        name rounds ν as :meth:`overrides` does, so the two always agree."""
+        iso = {
+            "kind": None if self.kind == "none" else self.kind,
+            "target": self.target,
+            "decoder_coeff": self.nu_d,
+            "encoder_coeff": self.nu_e,
+        }
+        return variant_name({"agent": {"name": "dyne_td3"}, "iso": iso})
 
 
 def read_study(sweep_dir: str | os.PathLike, revision: str = "") -> list[Trial]:
@@ -257,6 +271,41 @@ def write_study_csv(trials: Sequence[Trial], path: str | os.PathLike) -> Path:
     return path
 
 
+def read_study_csv(path: str | os.PathLike) -> list[Trial]:
+    """The trials of a study's CSV (:func:`write_study_csv`), in its order: the committed history
+    that docs/ tables are made from. A row that does not read back (a number that is not one, a
+    status other than :data:`COMPLETE` with a score) is a :class:`ResultsError` naming its line."""
+    fix = "write it with `python sota_scripts/study.py SWEEP_DIR --out PATH`"
+    trials = []
+    for line, row in enumerate(read_rows(path, STUDY_COLUMNS, "study", fix), start=2):
+        try:
+            trial = Trial(
+                number=int(row["trial"]),
+                status=row["status"],
+                kind=row["kind"],
+                target=row["target"],
+                **{key: float(row[key] or "nan") for key in ("nu_d", "nu_e", "final_return")},
+                seed=int(row["seed"]),
+                total_steps=int(row["total_steps"]),
+                evaluations=int(row["evaluations"]),
+                score=float(row["score"] or "nan"),
+                run_dir=row["run_dir"],
+                revision=row["revision"],
+            )
+        except ValueError as err:
+            raise ResultsError(f"{path}, line {line}: {err}; {fix}.") from err
+        if trial.complete == math.isnan(trial.score) or trial.target not in TARGET_COEFFS:
+            raise ResultsError(
+                f"{path}, line {line}: status {trial.status!r} with score {row['score']!r} and "
+                f"target {trial.target!r} do not go together (a complete trial has a score, "
+                f"others none; targets: {', '.join(TARGET_COEFFS)}); {fix}."
+            )
+        trials.append(trial)
+    if not trials:
+        raise ResultsError(f"{path} lists no trial; {fix}.")
+    return trials
+
+
 def kind_order(kind: str) -> tuple[int, str]:
     """Tables and legends list the kinds as the seed does: iso, iso-log, iso-harmonic."""
     order = ("none", "iso", "log", "harmonic", "relaxed")
@@ -297,3 +346,35 @@ def best_by_kind(trials: Sequence[Trial]) -> dict[str, Trial]:
     """The best complete trial of each kind, kinds in the order of the seed's figures."""
     kinds = sorted({trial.kind for trial in trials if trial.complete}, key=kind_order)
     return {kind: best_trial([t for t in trials if t.kind == kind]) for kind in kinds}
+
+
+def tuned_label(trial: Trial, overall: Trial) -> str:
+    """What a tuned configuration's claim says of it: "tuned iso-log-enc (study trial 7, best
+    overall)", the seed's future work ("tune ν_e, ν_d for a fair evaluation")."""
+    best = ", best overall" if trial.number == overall.number else ""
+    return (
+        f"tuned {ISO_NAMES[trial.kind]}{TARGET_NAMES[trial.target]} "
+        f"(study trial {trial.number}{best})"
+    )
+
+
+def study_summary(trials: Sequence[Trial], top: int = 10) -> str:
+    """The study as docs/ shows it: the ``top`` trials (:func:`markdown_table`), then the best
+    of each kind with the variant name and overrides of its reruns on the reported seeds."""
+    overall = best_trial(trials)
+    if overall is None:
+        return markdown_table(trials, top) + "\n"
+    lines = [
+        markdown_table(trials, top),
+        "",
+        "| best of | trial | score | rerun as | overrides |",
+        "|---|---:|---:|---|---|",
+    ]
+    for kind, trial in best_by_kind(trials).items():
+        name = "DynE-TD3 (no regularizer)" if kind == "none" else ISO_NAMES[kind]
+        mark = " (best overall)" if trial.number == overall.number else ""
+        lines.append(
+            f"| {name}{mark} | {trial.number} | {trial.score:.2f} | {trial.variant()} "
+            f"| `{trial.overrides()}` |"
+        )
+    return "\n".join(lines) + "\n"

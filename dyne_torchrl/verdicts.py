@@ -48,6 +48,7 @@ from dyne_torchrl.decoder_null import (
 )
 from dyne_torchrl.runs import Run, published_variants
 from dyne_torchrl.scores import run_score, score_description, scores_by_variant
+from dyne_torchrl.study import Trial, best_by_kind, best_trial, tuned_label
 from dyne_torchrl.variants import ResultsError, env_title
 
 #: The rank test's level for "above the null".
@@ -81,6 +82,19 @@ def parse_claims(text: str) -> list[Claim]:
     if not claims:
         raise ResultsError('claims: none given; write claims="VARIANT: LABEL; ...".')
     return claims
+
+
+def tuned_claims(trials: Sequence[Trial]) -> list[Claim]:
+    """The claims of the seed's future work ("tune ν_e, ν_d for a fair evaluation") that a ν
+    study makes: the best complete trial of each regularized kind, by the variant name its
+    reruns on the reported seeds carry (:meth:`~dyne_torchrl.study.Trial.variant`), so that no
+    tuned ν is typed into a marker. None before a trial is complete."""
+    overall = best_trial(trials)
+    return [
+        Claim(trial.variant(), tuned_label(trial, overall))
+        for kind, trial in best_by_kind(trials).items()
+        if kind != "none"
+    ]
 
 
 def _shown(value: float) -> float:
@@ -187,6 +201,8 @@ def verdict_table(
     effect against the null with interval and rank test, its paired difference to ``versus``
     and the verdict by the module's rule."""
     claims = parse_claims(claims) if isinstance(claims, str) else list(claims)
+    if not claims:
+        raise ResultsError("claims: none given (a study's claims need a complete trial of a kind).")
     _check_claims(claims, runs, baseline, versus)
     score = functools.partial(run_score, include_untrained=include_untrained)
     lines, counts = [], set()

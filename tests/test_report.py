@@ -19,7 +19,9 @@ from dyne_torchrl.report import (
     update_tables,
 )
 from dyne_torchrl.runs import find_runs, shifted, write_curves
+from dyne_torchrl.study import Trial, study_summary, write_study_csv
 from dyne_torchrl.variants import ResultsError
+from dyne_torchrl.verdicts import Claim, verdict_table
 
 ROOT = Path(__file__).resolve().parents[1]
 REPS = 200
@@ -94,6 +96,30 @@ def test_a_curves_table_can_count_interaction(doc):
     assert "TD3's at 0" in path.read_text()
 
 
+def test_a_study_table_and_its_tuned_claims(doc):
+    root, path = doc
+    trials = [
+        Trial(0, "complete", "iso", "decoder", 0.02, float("nan"), 100, 300, 2, -9.5, -9.0, "t0"),
+        Trial(1, "complete", "log", "both", 0.3, 1e-4, 100, 300, 2, -11.0, -10.0, "t1"),
+    ]
+    write_study_csv(trials, root / "docs" / "study" / "nu_study.csv")
+    path.write_text(
+        "<!-- table:s kind=study source=study/nu_study.csv top=1 -->\n<!-- /table:s -->\n"
+        f"<!-- table:v kind=verdict source=curves/v.csv reps={REPS} study=study/nu_study.csv "
+        '"claims=iso-TD3: Fig. 4" -->\n<!-- /table:v -->\n'
+    )
+    update_tables([path])
+    text = path.read_text()
+    assert f"From study/nu_study.csv. {study_summary(trials, 1)}\n<!-- /table:s -->" in text
+    claims = [
+        Claim("iso-TD3", "Fig. 4"),  # the typed claims first, then the study's
+        Claim("iso-TD3 (ν_d=0.02)", "tuned iso (study trial 0, best overall)"),
+        Claim("iso-log-enc-TD3 (ν_d=0.3, ν_e=0.0001)", "tuned iso-log-enc (study trial 1)"),
+    ]
+    verdicts = verdict_table(find_runs([root / "runs"]), claims, reps=REPS)
+    assert f"(code revision aa6f8c3).\n\n{verdicts}\n<!-- /table:v -->" in text
+
+
 @pytest.mark.parametrize(
     ("options", "message"),
     [
@@ -103,6 +129,7 @@ def test_a_curves_table_can_count_interaction(doc):
         ("kind=null source=a.csv include_baseline=yes", "expected true or false"),
         ("kind=curves source=a.csv steps=1k", "could not convert"),
         ("kind=verdict source=a.csv", "a verdict table needs claims="),
+        ("kind=study source=a.csv claims=x", "a study table takes source= and top; not claims"),
         ("kind=verdict source=a.csv claims=x include_baseline=true", "not include_baseline"),
     ],
 )

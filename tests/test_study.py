@@ -8,12 +8,17 @@ import re
 from pathlib import Path
 
 import pytest
+from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from dyne_torchrl.checkpoint import write_eval_log
+from dyne_torchrl.config.naming import variant_name
 from dyne_torchrl.study import (
     STUDY_COLUMNS,
+    Trial,
     read_study,
+    read_study_csv,
+    study_summary,
     write_study_csv,
 )
 from dyne_torchrl.study_plot import plot_study
@@ -129,6 +134,86 @@ def test_the_csv_and_the_plot(tmp_path):
     png = plot_study(trials, tmp_path / "docs" / "nu_study.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert sorted(p.name for p in png.parent.iterdir()) == ["nu_study.csv", "nu_study.png"]
+
+
+def test_the_csv_reads_back_to_the_same_trials(tmp_path):
+    sweep = tmp_path / "sweep"
+    write_trial(sweep, 0, [(0, -90.0), (100, -40.0), (200, -30.0), (300, -20.0)], nu_d=0.0123)
+    write_trial(sweep, 1, [(0, -90.0)], kind="iso", target="decoder")  # incomplete: NaN score
+    trials = read_study(sweep, revision="aa6f8c3")
+    first = write_study_csv(trials, tmp_path / "a.csv")
+    back = read_study_csv(first)
+    assert [(t.number, t.status, t.kind, t.target, t.nu_d) for t in back] == [
+        (0, "complete", "log", "both", 0.0123),
+        (1, "incomplete: 1 of 4 evaluations", "iso", "decoder", 1e-3),
+    ]
+    assert back[0].score == pytest.approx(-30.0) and math.isnan(back[1].score)
+    assert back[0].revision == "aa6f8c3"
+    # Every field survives: written again, the file is the same bytes.
+    assert write_study_csv(back, tmp_path / "b.csv").read_bytes() == first.read_bytes()
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda text: text.replace("trial,", "trail,", 1), "is not a study file: its header"),
+        (lambda text: text.replace(",100,300,", ",100,3e2x,", 1), "line 2: invalid literal"),
+        (lambda text: text.replace(",-30.0,", ",,", 1), "line 2: status 'complete' with score"),
+        (lambda text: text.split("\n")[0] + "\n", "lists no trial"),
+    ],
+    ids=["header", "number", "complete without score", "empty"],
+)
+def test_a_corrupt_study_csv_is_refused_naming_the_line(tmp_path, edit, message):
+    write_trial(tmp_path / "sweep", 0, [(0, -90.0), (100, -40.0), (200, -30.0), (300, -20.0)])
+    path = write_study_csv(read_study(tmp_path / "sweep"), tmp_path / "nu_study.csv")
+    path.write_text(edit(path.read_text()))
+    with pytest.raises(ResultsError, match=re.escape(message)):
+        read_study_csv(path)
+
+
+def trial(number, kind, target, nu_d, nu_e=math.nan, score=-12.0):
+    return Trial(number, "complete", kind, target, nu_d, nu_e, 100, 25_000, 26, score, score,
+                 f"trial{number}")  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("tuned", "name"),
+    [
+        (
+            trial(3, "log", "both", 0.012345678, 0.00041),
+            "iso-log-enc-TD3 (ν_d=0.0123457, ν_e=0.00041)",
+        ),
+        (trial(4, "harmonic", "decoder", 0.1, 0.5), "iso-harmonic-TD3 (ν_d=0.1)"),
+        (trial(5, "iso", "encoder", 0.2, 3.3e-5), "iso-enc-only-TD3 (ν_e=3.3e-05)"),
+    ],
+    ids=["log both", "harmonic decoder", "iso encoder"],
+)
+def test_a_trials_variant_is_the_name_its_reruns_get(tuned, name):
+    assert tuned.variant() == name
+    # The rerun's config, composed from the overrides study.py writes in its job file.
+    overrides = ["agent=dyne_td3", "total_steps=50000", *tuned.overrides().split(), "seed=4"]
+    with initialize_config_dir(str(ROOT / "conf"), version_base=None):
+        assert variant_name(compose("config", overrides=overrides)) == name
+
+
+def test_the_summary_names_the_best_of_each_kind_and_its_reruns():
+    trials = [
+        trial(0, "none", "decoder", 1e-3, score=-11.0),
+        trial(1, "log", "both", 0.02, 0.003, score=-10.5),
+        trial(2, "log", "decoder", 0.5, score=-13.0),
+        trial(3, "harmonic", "decoder", 0.1, score=-12.5),
+    ]
+    text = study_summary(trials, top=2)
+    rows = [line for line in text.splitlines() if line.startswith("| ")]
+    assert rows[1].startswith("| 1 | 1 | log | both | 0.02 | 0.003 | -10.50 |")
+    assert rows[2].startswith("| 2 | 0 | none |") and len(rows) == 1 + 2 + 1 + 3  # top 2; 3 kinds
+    assert "4 of 4 trials complete (seed 100, 25000 steps)" in text
+    assert rows[-3] == "| DynE-TD3 (no regularizer) | 0 | -11.00 | DynE-TD3 | `iso=none` |"
+    assert rows[-2] == (
+        "| iso-log (best overall) | 1 | -10.50 | iso-log-enc-TD3 (ν_d=0.02, ν_e=0.003) "
+        "| `iso=log iso.target=both iso.decoder_coeff=0.02 iso.encoder_coeff=0.003` |"
+    )
+    assert rows[-1].startswith("| iso-harmonic | 3 | -12.50 | iso-harmonic-TD3 (ν_d=0.1) |")
 
 
 def study_script():

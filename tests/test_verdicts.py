@@ -9,8 +9,10 @@ import pytest
 from test_results import write_run
 
 from dyne_torchrl.anchors import PUBLISHED
+from dyne_torchrl.config.naming import PAPER_COEFFS
 from dyne_torchrl.decoder_null import NullComparison
 from dyne_torchrl.runs import Run, find_runs
+from dyne_torchrl.study import Trial
 from dyne_torchrl.variants import ResultsError
 from dyne_torchrl.verdicts import (
     CANNOT_TELL,
@@ -20,6 +22,7 @@ from dyne_torchrl.verdicts import (
     combined,
     null_part,
     parse_claims,
+    tuned_claims,
     verdict_table,
     versus_part,
 )
@@ -158,3 +161,31 @@ def test_a_claim_that_cannot_be_judged_is_refused(claim_sweep, claims, versus, m
                     np.array([0.0, 1.0]), revision=PUBLISHED)  # fmt: skip
     with pytest.raises(ResultsError, match=re.escape(message)):
         verdict_table([*claim_sweep, published], claims, versus=versus, reps=10)
+
+
+def test_a_study_makes_the_claims_of_its_best_of_each_kind(claim_sweep):
+    def trial(number, kind, nu_d, score, status="complete"):
+        return Trial(number, status, kind, "decoder", nu_d, float("nan"), 100, 25_000, 26, score,
+                     score, f"trial{number}")  # fmt: skip
+
+    trials = [
+        trial(0, "none", 1e-3, -10.0),  # the best overall: DynE-TD3 itself, no claim
+        trial(1, "iso", PAPER_COEFFS["decoder"], -11.0),  # tuned back to Table 1's ν_d
+        trial(2, "iso", 0.5, -14.0),
+        trial(3, "log", 0.3, -12.0),
+        trial(4, "harmonic", 0.1, float("nan"), status="incomplete: 2 of 26 evaluations"),
+    ]
+    claims = tuned_claims(trials)
+    assert claims == [
+        Claim("iso-TD3", "tuned iso (study trial 1)"),
+        Claim("iso-log-TD3 (ν_d=0.3)", "tuned iso-log (study trial 3)"),
+    ]
+    rows = {
+        line.split(" | ")[0]: line.split(" | ")
+        for line in verdict_table(claim_sweep, claims, reps=200).splitlines()
+        if " | " in line
+    }
+    assert rows["| tuned iso (study trial 1)"][-1].startswith("**supported**")
+    assert rows["| tuned iso-log (study trial 3)"][2:] == ["0", "-", "-", "no runs yet |"]
+    with pytest.raises(ResultsError, match="claims: none given"):
+        verdict_table(claim_sweep, tuned_claims(trials[:1]), reps=10)

@@ -23,9 +23,16 @@ group() {  # name, revision, plot options (up to --), run dirs
   echo "$name: ${#dirs[@]} sweeps -> docs/curves/$name{,_geometry}.csv, docs/$name.png"
 }
 V=$RUNS/null26
+# The ν study's history and plot, once it has ended (Optuna's record is written last; study.py
+# checks the trials against it); RESULTS' study table and tuned claims read docs/study/.
+if [ -f "$V/study/optimization_results.yaml" ]; then
+  python sota_scripts/study.py "$V/study" --out docs/study/nu_study --revision f8fa383 > /dev/null
+  echo "study: $V/study -> docs/study/nu_study.{csv,png}"
+fi
+# tuned_<kind>: the study's best of each kind rerun on seeds 0-9 (tuned26.sh), same code.
 group vertical_null_50k aa6f8c3 --steps 1000,9000,15000,24000,49000,50000 -- \
   "$V/td3" "$V/dyne_td3" "$V/null" "$V/iso_paper" "$V/iso_acting" "$V/harmonic_acting" \
-  "$V/isoenc_paper" "$V/isoenc_acting"
+  "$V/isoenc_paper" "$V/isoenc_acting" "$V"/tuned_*
 # The same runs against all the env steps they used (the embedding's random steps first).
 python sota_scripts/plot.py docs/curves/vertical_null_50k.csv --interaction --out docs \
   --name vertical_null_50k_interaction --steps 50000,400000,450000 > /dev/null
