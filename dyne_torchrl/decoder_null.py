@@ -45,7 +45,8 @@ Null = dict[int, dict[int | None, float]]
 @dataclass(frozen=True)
 class NullComparison:
     """A variant against the null of its seeds: the effect, its interval, the variant's rank
-    among each seed's null draws (``sizes``: how many), and the rank test's one-sided p-values."""
+    among each seed's null draws (``sizes``: how many), the rank test's one-sided p-values, and
+    per seed the score minus that seed's null mean (``differences``, whose mean is ``effect``)."""
 
     effect: float
     low: float
@@ -54,6 +55,7 @@ class NullComparison:
     sizes: dict[int, int]
     p_above: float
     p_below: float
+    differences: dict[int, float]
 
 
 def null_scores(
@@ -83,9 +85,16 @@ def _shared(values: Mapping[int, float], null: Mapping[int, Sequence[float]]) ->
     return sorted(seed for seed in values if len(null.get(seed, ())))
 
 
+def differences(
+    values: Mapping[int, float], null: Mapping[int, Sequence[float]]
+) -> dict[int, float]:
+    """``{seed: score minus the seed's null mean}`` over the shared seeds."""
+    return {s: float(values[s] - np.mean(null[s])) for s in _shared(values, null)}
+
+
 def effect(values: Mapping[int, float], null: Mapping[int, Sequence[float]]) -> float:
     """Mean over the shared seeds of the variant's score minus its seed's null mean."""
-    return float(np.mean([values[s] - np.mean(null[s]) for s in _shared(values, null)]))
+    return float(np.mean([*differences(values, null).values()]))
 
 
 def effect_interval(
@@ -158,6 +167,7 @@ def compare_with_null(
         ranks,
         sizes,
         *rank_test(ranks, sizes),
+        differences(values, null),
     )
 
 
@@ -233,18 +243,17 @@ def _draw_name(baseline: str, draw: int | None) -> str:
     return f"null draw, decoder seed {draw} (against the others)"
 
 
-def null_rows(
+def variant_rows(
     runs: Sequence[Run],
     env: str,
     null: Null,
-    baseline: str,
     score,
     members: set[str],
-    seed: int,
-    reps: int,
+    seed: int = 0,
+    reps: int = REPS,
 ) -> list[tuple[str, NullComparison, float]]:
-    """``(name, comparison, mean score over its seeds)`` of every variant of ``env`` outside
-    the null, then of every null draw against the others of its seed."""
+    """``(variant, comparison, mean score over its seeds)`` of every variant of ``env`` outside
+    the null (``members``) and the published runs, against ``null``."""
     draws = draw_lists(null)
     # Published runs share no seed's dataset or decoder: they are not compared by seed.
     published = published_variants(runs, env)
@@ -254,10 +263,19 @@ def null_rows(
             continue
         if found := compare_with_null(values, draws, seed, reps):
             rows.append((variant, found, float(np.mean([values[s] for s in found.ranks]))))
+    return rows
+
+
+def draw_rows(
+    null: Null, seed: int = 0, reps: int = REPS
+) -> list[tuple[int | None, NullComparison, float]]:
+    """``(decoder seed, comparison, mean score)`` of every null draw against the other draws of
+    its seed (leave one out): the size of effect decoder noise alone produces."""
+    rows = []
     for draw in sorted({d for ds in null.values() for d in ds}, key=draw_order):
         values, others = leave_one_out(null, draw)
         if found := compare_with_null(values, others, seed, reps):
-            rows.append((_draw_name(baseline, draw), found, float(np.mean([*values.values()]))))
+            rows.append((draw, found, float(np.mean([*values.values()]))))
     return rows
 
 
@@ -293,7 +311,8 @@ def null_table(
         null = null_scores(runs, env, baseline, score, include_baseline)
         if not has_redraws(null):
             continue
-        rows = null_rows(runs, env, null, baseline, score, members, seed, reps)
+        rows = variant_rows(runs, env, null, score, members, seed, reps)
+        rows += [(_draw_name(baseline, d), c, m) for d, c, m in draw_rows(null, seed, reps)]
         counts |= {len(comparison.ranks) for _, comparison, _ in rows}
         lines += ["", f"### {env_title(env)}", ""]
         lines.append(

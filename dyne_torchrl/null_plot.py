@@ -21,16 +21,14 @@ from dyne_torchrl.aggregates import REPS
 from dyne_torchrl.checkpoint import atomic_file
 from dyne_torchrl.config.naming import null_variant
 from dyne_torchrl.decoder_null import (
-    compare_with_null,
     decoder_noise_sd,
-    draw_lists,
-    draw_order,
+    draw_rows,
     has_redraws,
-    leave_one_out,
     null_scores,
+    variant_rows,
 )
-from dyne_torchrl.runs import Run, published_variants
-from dyne_torchrl.scores import run_score, scores_by_variant
+from dyne_torchrl.runs import Run
+from dyne_torchrl.scores import run_score
 from dyne_torchrl.variants import env_title
 
 
@@ -43,24 +41,19 @@ def effect_rows(
     reps: int = REPS,
 ) -> list[tuple[str, list[float], float, float, float]]:
     """``(name, per-seed effects, effect, low, high)``: each null draw against the other draws
-    of its seed, then each variant against its seed's null (published runs left out)."""
+    of its seed, then each variant against its seed's null (published runs left out): the rows
+    of the null table (:mod:`dyne_torchrl.decoder_null`), draws first."""
     null = null_scores(runs, env, baseline, score)
-    rows = []
-    for draw in sorted({d for ds in null.values() for d in ds}, key=draw_order):
-        values, others = leave_one_out(null, draw)
-        if found := compare_with_null(values, others, seed, reps):
-            name = f"{baseline}, own decoder" if draw is None else f"null, decoder seed {draw}"
-            per_seed = [values[s] - np.mean(others[s]) for s in found.ranks]
-            rows.append((name, per_seed, found.effect, found.low, found.high))
-    draws = draw_lists(null)
     members = {baseline, null_variant(baseline)}
-    members |= published_variants(runs, env)
-    for variant, values in scores_by_variant(runs, env, score).items():
-        if variant in members or not (found := compare_with_null(values, draws, seed, reps)):
-            continue
-        per_seed = [values[s] - np.mean(draws[s]) for s in found.ranks]
-        rows.append((variant, per_seed, found.effect, found.low, found.high))
-    return rows
+    rows = [
+        (f"{baseline}, own decoder" if draw is None else f"null, decoder seed {draw}", found)
+        for draw, found, _ in draw_rows(null, seed, reps)
+    ]
+    rows += [
+        (name, found)
+        for name, found, _ in variant_rows(runs, env, null, score, members, seed, reps)
+    ]
+    return [(name, [*c.differences.values()], c.effect, c.low, c.high) for name, c in rows]
 
 
 def plot_null_effects(

@@ -31,6 +31,9 @@ def test_the_effect_is_the_mean_over_seeds_of_score_minus_null_mean():
     values = {0: 3.0, 1: 1.0, 7: 100.0}  # seed 7 has no null draw: left out
     null = {0: [1.0, 2.0, 3.0], 1: [0.0, 2.0]}
     assert effect(values, null) == pytest.approx(((3 - 2) + (1 - 1)) / 2)
+    found = compare_with_null(values, null, reps=100)
+    assert found.differences == {0: pytest.approx(1.0), 1: pytest.approx(0.0)}  # per seed
+    assert found.effect == pytest.approx(0.5)
 
 
 def test_the_interval_carries_the_null_spread_within_a_seed():

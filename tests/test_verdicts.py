@@ -30,7 +30,8 @@ from dyne_torchrl.verdicts import (
 
 def comparison(effect, low, high, p_above=0.01, n=6):
     seeds = dict.fromkeys(range(n), 1.0)
-    return NullComparison(effect, low, high, seeds, dict.fromkeys(seeds, 3), p_above, 1 - p_above)
+    sizes, differences = dict.fromkeys(seeds, 3), dict.fromkeys(seeds, effect)
+    return NullComparison(effect, low, high, seeds, sizes, p_above, 1 - p_above, differences)
 
 
 def test_the_null_part_follows_the_rule_in_its_order():
