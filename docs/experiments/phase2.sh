@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Issue 26, after sweep26.sh: the ν study (Optuna, tuning seed 100, 25k steps, 30 trials), then on
-# two lanes (lanes.sh) the dataset-size ablation (DynE-TD3 with 10k and 25k windows, seeds 0-4,
+# Issue 26, after sweep26.sh: iso-log-TD3 at the paper's ν (seeds 0-9, two lanes), then the ν
+# study (Optuna, tuning seed 100, 25k steps, 30 trials), then on two lanes (lanes.sh) the
+# dataset-size ablation (DynE-TD3 with 10k and 25k windows, seeds 0-4,
 # 50k steps), DynE-SAC on seeds 0-9 (25k steps, beside the sweep's DynE-TD3 runs cut at 25k) and
 # TD3 to 150k on seeds 0-4 (copies of the sweep's 50k runs, continued exactly: total_steps is
 # resume-free).
@@ -12,6 +13,19 @@ OUT=$RUNS/null26
 export OMP_NUM_THREADS=1 MUJOCO_GL=egl DYNE_CACHE=$RUNS/cache LOG=$OUT/driver.log
 common=(env=reacher_vertical obs=state resume=true hydra/launcher=joblib hydra.launcher.n_jobs=2)
 log() { echo "$(date -u +%FT%TZ) $*" >> "$LOG"; }
+
+# First the last claim of the seed's Fig. 4 ("iso and iso-log-TD3 show faster learning"):
+# iso-log-TD3 at the paper's ν_d on seeds 0-9, from the sweep's code, beside its other rows.
+jobs=$OUT/isolog.jobs
+for seed in 0 1 2 3 4 5 6 7 8 9; do
+  echo "dyne_td3 $OUT/isolog_paper/seed$seed env=reacher_vertical obs=state agent=dyne_td3" \
+       "iso=log total_steps=50000 seed=$seed"
+done > "$jobs"
+( . "$RUNS/venv/bin/activate" && cd "$RUNS/code_aa6f8c3" || exit 1
+  log "start isolog lanes"
+  "$RUNS/lanes.sh" "$jobs"
+  rc=$?
+  log "end isolog lanes rc=$rc (non-zero: a job failed, see its line above)" )
 
 # The study runs from the code that has its search space (iso.target in {decoder, both}).
 STUDY_CODE=${STUDY_CODE:?set STUDY_CODE to the frozen copy of the study commit}

@@ -32,7 +32,7 @@ fi
 # tuned_<kind>: the study's best of each kind rerun on seeds 0-9 (tuned26.sh), same code.
 group vertical_null_50k aa6f8c3 --steps 1000,9000,15000,24000,49000,50000 -- \
   "$V/td3" "$V/dyne_td3" "$V/null" "$V/iso_paper" "$V/iso_acting" "$V/harmonic_acting" \
-  "$V/isoenc_paper" "$V/isoenc_acting" "$V"/tuned_*
+  "$V/isoenc_paper" "$V/isoenc_acting" "$V/isolog_paper" "$V"/tuned_*
 # The same runs against all the env steps they used (the embedding's random steps first).
 python sota_scripts/plot.py docs/curves/vertical_null_50k.csv --interaction --out docs \
   --name vertical_null_50k_interaction --steps 50000,400000,450000 > /dev/null
