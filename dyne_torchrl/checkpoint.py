@@ -17,8 +17,11 @@ checkpoint can need any more are deleted after the swap.
 
 Every file is verified before it is used: the checkpoint's ``manifest.json`` records the SHA-256
 of ``state.pt`` and of every replay chunk the checkpoint needs, the resolved config of the run
-(for :func:`config_differences`, so that a resume with other settings is refused) and, for a run
-that ended between two checkpoints, its final evaluation (:func:`record_final_evaluation`).
+(for :func:`config_differences`, so that a resume with other settings is refused), the code
+revision each part of the run came from (``code``; a resume under other code is refused too)
+and, for a run that ended between two checkpoints, its final evaluation
+(:func:`record_final_evaluation`). A manifest without ``code`` (written before it was recorded)
+reads as code unknown.
 """
 
 from __future__ import annotations
@@ -67,11 +70,17 @@ def _replace_dir(tmp: Path, final: Path) -> None:
 
 
 def save_checkpoint(
-    run_dir: Path, state: dict[str, Any], replay_buffer, config: dict[str, Any] | None = None
+    run_dir: Path,
+    state: dict[str, Any],
+    replay_buffer,
+    config: dict[str, Any] | None = None,
+    code: list[list] | None = None,
 ) -> None:
     """Atomically write ``state`` (tensors and plain containers), the replay rows added since
     the last checkpoint (``state`` gains ``replay_written``, the buffer's write count) and the
-    manifest: the checksums of both and ``config``, the run's resolved settings."""
+    manifest: the checksums of both, ``config``, the run's resolved settings, and ``code``,
+    ``[[from_step, revision], ...]``: the code each part of the run ran
+    (:mod:`dyne_torchrl.provenance`; "" where unknown)."""
     run_dir = Path(run_dir)
     previous = read_manifest(run_dir) if checkpoint_dir(run_dir) is not None else None
     saved = int(previous["replay_written"]) if previous else 0
@@ -91,6 +100,7 @@ def save_checkpoint(
         "replay_written": written,
         "replay": needed,
         "config": config,
+        "code": code or [],
         "final_evaluation": None,
     }
     _write_manifest(tmp, manifest)
@@ -262,7 +272,7 @@ def load_checkpoint(
     Its files are checked against the manifest first (:func:`verify_checkpoint`); ``verify=False``
     skips that for a caller that has just verified them. ``state["final_evaluation"]`` is the
     manifest's record of :func:`record_final_evaluation` (None when the run ended on its
-    checkpoint).
+    checkpoint), ``state["code"]`` its record of the code each part ran (``[]``: none).
     """
     run_dir = Path(run_dir)
     path = checkpoint_dir(run_dir)
@@ -282,6 +292,7 @@ def load_checkpoint(
             "hydra.run.dir at another run."
         ) from error
     state["final_evaluation"] = manifest.get("final_evaluation")
+    state["code"] = manifest.get("code") or []
     return state
 
 

@@ -36,7 +36,14 @@ from omegaconf import OmegaConf
 from dyne_torchrl.cache import MANIFEST, ArtifactError, verify_checksums
 from dyne_torchrl.checkpoint import atomic_file
 from dyne_torchrl.embedding.artifact import GEOMETRY
-from dyne_torchrl.runs import Run, file_order, read_rows, require_revision, run_label
+from dyne_torchrl.runs import (
+    Run,
+    file_order,
+    read_rows,
+    require_revision,
+    run_label,
+    written_revision,
+)
 from dyne_torchrl.variants import ResultsError, env_title, variant_sort_key
 
 #: The decoder figures a geometry file keeps (a decoder's ``geometry.json`` keys).
@@ -240,7 +247,7 @@ def write_geometry(
             )
         draw = "" if run.decoder_seed is None else run.decoder_seed
         rows.append(
-            [run.env, run.variant, run.seed, draw, run.revision or revision, artifact.name]
+            [run.env, run.variant, run.seed, draw, written_revision(run, revision), artifact.name]
             + [figures[name] for name in FIGURES]
         )
     path = Path(path)

@@ -17,7 +17,9 @@ records its final evaluation beside its last checkpoint
 continues from that checkpoint, as the longer run would have.
 
 ``resume=true`` is refused before any work when the checkpoint was made with other settings
-(:func:`check_resume`); :data:`RESUME_FREE_KEYS` are the settings that may change.
+(:func:`check_resume`; :data:`RESUME_FREE_KEYS` are the settings that may change) or by other
+code: each checkpoint records the code revision of every part of the run
+(:mod:`dyne_torchrl.provenance`), and a resume must run the revision the run last ran.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ import torch
 from omegaconf import DictConfig, ListConfig, OmegaConf
 from tensordict import TensorDictBase
 
-from dyne_torchrl import checkpoint
+from dyne_torchrl import checkpoint, provenance
 from dyne_torchrl.cache import ArtifactError
 from dyne_torchrl.config import ConfigError
 from dyne_torchrl.config.schema import AgentSchema
@@ -154,7 +156,35 @@ def check_resume(cfg: DictConfig, run_dir: Path) -> bool:
             + ", ".join(RESUME_FREE_KEYS)
             + " may change on a resume"
         )
+    check_code(manifest, run_dir)
     return True
+
+
+def last_code(manifest: Mapping[str, Any]) -> str:
+    """The code revision the checkpointed run last ran ("" if unknown)."""
+    code = manifest.get("code") or []
+    return str(code[-1][1]) if code else ""
+
+
+def check_code(manifest: Mapping[str, Any], run_dir: Path) -> None:
+    """Refuse (a :class:`ConfigError`) to resume a run under other code than it last ran: the
+    resumed run would not be the run it was. Unknown on either side is logged, not refused."""
+    recorded, current = last_code(manifest), provenance.code_revision()
+    if not provenance.same_code(recorded, current):
+        fix = recorded.removesuffix(provenance.DIRTY)
+        raise ConfigError(
+            f"resume=true, but the checkpoint in {run_dir} was made by code revision {recorded} "
+            f"and this is {current}: resumed, it would not be the same run. Resume it from a "
+            f"checkout of that commit (git worktree add ../dyne-{fix[:7]} {fix}; pip install -e "
+            "it in its own venv), or drop resume=true and start the run in a new directory."
+        )
+    if not recorded or not current:
+        log.warning(
+            "resume=true: the code revision of %s is unknown (%s), so whether it resumes under "
+            "the code it ran cannot be checked.",
+            run_dir,
+            "not recorded in its checkpoint" if not recorded else "this code is not a git checkout",
+        )
 
 
 @contextmanager
@@ -205,11 +235,15 @@ class CheckpointedRun:
         self.steps, self.counters = 0, dict(counters)
         self.history: list[tuple[int, float]] = []
         self._grid_stop = 0
+        # [[from_step, revision], ...]: what each part of the run ran (dyne_torchrl.provenance).
+        self.code: list[list] = []
 
     def start(self, resume: bool) -> None:
         """Restore the checkpoint (``resume``: :func:`check_resume` found one and verified it),
         or evaluate the untrained policy at step 0 and checkpoint it."""
+        revision = provenance.code_revision()
         if not resume:
+            self.code = [[0, revision]]
             self._checkpoint()
             return
         state = checkpoint.load_checkpoint(
@@ -226,6 +260,10 @@ class CheckpointedRun:
             # Finished between two checkpoints, and the budget did not grow: nothing to run.
             self.history.append((int(final[0]), float(final[1])))
             self.steps = int(final[0])
+        # A checkpoint from before the record: its part ran unknown code ("").
+        self.code = [list(part) for part in state["code"] or [[0, ""]]]
+        if self.code[-1][1] != revision:  # only ever from or to unknown: check_resume
+            self.code.append([self.steps, revision])
         log.info("Resumed %s at step %d", self.run_dir, self.steps)
 
     @property
@@ -261,7 +299,7 @@ class CheckpointedRun:
             self.modules, self.history, steps=self.steps, **self.counters
         )
         config = recorded_config(self.cfg)
-        checkpoint.save_checkpoint(self.run_dir, state, self.replay_buffer, config)
+        checkpoint.save_checkpoint(self.run_dir, state, self.replay_buffer, config, self.code)
         self.logger.log_scalar("eval/return", value, step=self.steps)
         return value
 

@@ -7,13 +7,18 @@ several).
 
 A curves file (:func:`write_curves`, :func:`read_curves`) holds the same runs as a small CSV, one
 row per run and evaluation step (:data:`CURVE_COLUMNS`), with the code revision the runs came from:
-the committed source of the tables in ``docs/`` (:mod:`dyne_torchrl.report`).
+the committed source of the tables in ``docs/`` (:mod:`dyne_torchrl.report`). A run directory's
+revision is the one its checkpoint records (:func:`recorded_revision`); a caller's name for it
+(``plot.py --revision``) is used for runs that record none (made before the record existed) and,
+for the others, only where it names what they record (a short hash): a run's record always wins.
 """
 
 from __future__ import annotations
 
 import csv
+import json
 import os
+import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -24,7 +29,13 @@ from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from dyne_torchrl.anchors import PUBLISHED, AnchorError, is_seed_file, read_seed_curves
-from dyne_torchrl.checkpoint import EVAL_LOG, atomic_file, read_eval_log
+from dyne_torchrl.checkpoint import (
+    EVAL_LOG,
+    MANIFEST,
+    atomic_file,
+    checkpoint_dir,
+    read_eval_log,
+)
 from dyne_torchrl.config import ConfigError
 from dyne_torchrl.config.naming import variant_name
 from dyne_torchrl.variants import ResultsError, env_order, variant_sort_key
@@ -51,7 +62,8 @@ class Run:
     ``embedding_steps``: the random env steps its embedding's dataset took before RL (0 for TD3;
     None where its config does not say). ``learning_starts``: the raw step after which its agent
     updates (``agent.init_random_steps``): evaluations at or before it are of an untrained actor.
-    ``revision``: the code revision it ran from, where a curves file records it ("" otherwise).
+    ``revision``: the code revision it ran from, as its checkpoint or curves file records it (""
+    where neither does; several, joined by "+", for a run resumed under other code).
     ``total_steps``: the raw steps its config asks for (None from a curves file, which
     :func:`write_curves` fills with finished runs only): a run whose last evaluation is short of
     it is still running, or was stopped.
@@ -126,8 +138,27 @@ def read_run(eval_file: Path) -> Run:
         decoder_seed=decoder_seed,
         embedding_steps=0 if agent == "td3" else embedding_steps(get),
         learning_starts=int(get("agent.init_random_steps", 0)),
+        revision=recorded_revision(run_dir),
         total_steps=_total_steps(get, config_file),
     )
+
+
+def recorded_revision(run_dir: Path) -> str:
+    """The code revision ``run_dir``'s checkpoint records (``dyne_torchrl.provenance``): ""
+    without a checkpoint or a record (a run from before it), the known revisions of its parts
+    joined by "+" when they differ. An unreadable manifest is a :class:`ResultsError`."""
+    path = checkpoint_dir(run_dir)
+    if path is None:
+        return ""
+    try:
+        code = json.loads((path / MANIFEST).read_text()).get("code") or []
+        revisions = [str(revision) for _, revision in code]
+    except (OSError, ValueError, AttributeError, TypeError) as err:
+        raise ResultsError(
+            f"{path / MANIFEST} cannot be read ({type(err).__name__}: {err}): the run's record "
+            "of its code is lost. Remove that run or run it again."
+        ) from err
+    return "+".join(dict.fromkeys(revision for revision in revisions if revision))
 
 
 def _total_steps(get, config_file: Path) -> int | None:
@@ -230,7 +261,7 @@ def write_curves(runs: Sequence[Run], path: str | os.PathLike, revision: str = "
                 run.variant,
                 run.seed,
                 "" if run.decoder_seed is None else run.decoder_seed,
-                run.revision or revision,
+                written_revision(run, revision),
                 "" if run.embedding_steps is None else run.embedding_steps,
                 run.learning_starts,
             ]
@@ -253,12 +284,33 @@ def published_variants(runs: Sequence[Run], env: str | None = None) -> set[str]:
     return {r.variant for r in runs if r.revision == PUBLISHED and env in (None, r.env)}
 
 
+#: A whole commit hash, as git records it (a short name is a prefix of one).
+COMMIT = re.compile(r"[0-9a-f]{40}")
+
+
+def names_revision(recorded: str, name: str) -> bool:
+    """Whether ``name`` (e.g. a short hash) names the ``recorded`` revision: a run that records
+    none takes the name; a clean commit is named by a prefix of 7 or more digits; anything else
+    (a dirty tree, a run of several revisions) only by itself."""
+    if not recorded or not name:
+        return not recorded
+    short = len(name) >= 7 and COMMIT.fullmatch(recorded) is not None
+    return recorded == name or (short and recorded.startswith(name.lower()))
+
+
+def written_revision(run: Run, revision: str) -> str:
+    """The revision a curves or geometry file gives ``run``: the caller's name for it when that
+    names what the run records (:func:`names_revision`), else the record."""
+    return revision if names_revision(run.revision, revision) else run.revision
+
+
 def require_revision(runs: Sequence[Run], revision: str) -> None:
-    """A :class:`ResultsError` naming the runs that neither record a code revision nor get one."""
+    """A :class:`ResultsError` naming the runs that neither record a code revision nor get one
+    (``revision`` names those only: a run's own record always wins, :func:`written_revision`)."""
     if missing := [run_label(run) for run in runs if not (run.revision or revision)]:
         raise ResultsError(
-            f"No code revision for {', '.join(missing)}: a run directory does not record it; "
-            "name the commit the runs came from (--revision)."
+            f"No code revision for {', '.join(missing)}: its run directory does not record it "
+            "(a run from before the record); name the commit the runs came from (--revision)."
         )
 
 

@@ -24,7 +24,7 @@ from omegaconf import OmegaConf
 from dyne_torchrl.checkpoint import EVAL_LOG, atomic_file
 from dyne_torchrl.config.naming import ISO_NAMES, TARGET_NAMES, variant_name
 from dyne_torchrl.objectives.iso_settings import ISO_TARGETS
-from dyne_torchrl.runs import read_rows, read_run
+from dyne_torchrl.runs import read_rows, read_run, written_revision
 from dyne_torchrl.scores import learning_score
 from dyne_torchrl.variants import ResultsError
 
@@ -72,8 +72,8 @@ class Trial:
     ``number``: Hydra's job number, the sweeper's trial index. ``kind``: ``iso.kind`` (``none``
     for no regularizer). ``evaluations``: the rows of its ``eval.csv`` (0 if it has none).
     ``score`` and ``final_return``: NaN unless ``status`` is :data:`COMPLETE`. ``run_dir``: its
-    directory, relative to the sweep directory. ``revision``: the code revision it ran from,
-    where it is known ("" otherwise: a run directory does not record it).
+    directory, relative to the sweep directory. ``revision``: the code revision it ran from, as
+    its checkpoint records it or as :func:`read_study` was told ("" where neither says).
     """
 
     number: int
@@ -120,7 +120,8 @@ class Trial:
 
 def read_study(sweep_dir: str | os.PathLike, revision: str = "") -> list[Trial]:
     """Every trial under ``sweep_dir`` (each directory with a ``.hydra/config.yaml``), in trial
-    order; ``revision`` names the code they ran from. A trial that did not finish is listed
+    order; ``revision`` names the code of the trials whose checkpoints record none (a trial's own
+    record wins, :func:`~dyne_torchrl.runs.written_revision`). A trial that did not finish is listed
     with a NaN score and a status saying how far it got. Raises :class:`ResultsError` if there
     is no trial, a file cannot be read, or the best score disagrees with ``sweep_dir``'s
     ``optimization_results.yaml``."""
@@ -174,12 +175,12 @@ def read_trial(run_dir: Path, sweep_dir: Path, revision: str = "") -> Trial:
         )
     total_steps, every = int(get("total_steps")), int(get("eval_every"))
     expected = math.ceil(total_steps / every) + 1  # step 0, then one per segment
-    evaluations, score, final = 0, math.nan, math.nan
+    evaluations, score, final, recorded = 0, math.nan, math.nan, ""
     if not (run_dir / EVAL_LOG).is_file():
         status = f"not started: no {EVAL_LOG}"
     else:
         run = read_run(run_dir / EVAL_LOG)  # refuses a corrupt eval.csv, naming it
-        evaluations = len(run.steps)
+        evaluations, recorded = len(run.steps), run.revision
         if evaluations < expected or run.steps[-1] < total_steps:
             status = f"incomplete: {evaluations} of {expected} evaluations"
         else:
@@ -201,7 +202,7 @@ def read_trial(run_dir: Path, sweep_dir: Path, revision: str = "") -> Trial:
         score=score,
         final_return=final,
         run_dir=run_dir.relative_to(sweep_dir).as_posix(),
-        revision=revision,
+        revision=written_revision(run, revision) if recorded else revision,
     )
 
 

@@ -24,8 +24,9 @@ TD3's at 0).
 task, e.g. ``docs/anchors/td3_fujimoto2018.csv`` (TD3's own HalfCheetah and Hopper curves; the
 format: :mod:`dyne_torchrl.anchors`). ``--export FILE`` also writes the runs' curves to a curves
 file (one row per run and evaluation step), the source of the tables in ``docs/``
-(``sota_scripts/tables.py``); a run directory does not record its code revision: ``--revision``
-names it. ``--geometry FILE`` writes the geometry of the decoder each DynE run used (from the
+(``sota_scripts/tables.py``), with the code revision each run's checkpoint records
+(``--revision`` names the runs that record none, or is the short name of what they record).
+``--geometry FILE`` writes the geometry of the decoder each DynE run used (from the
 artifact its log names: :mod:`dyne_torchrl.run_geometry`). ``--finished`` leaves out (and
 names) the runs short of their ``total_steps``, so that a sweep in progress exports and plots
 its finished runs only.
@@ -116,7 +117,9 @@ def main(argv: list[str] | None = None) -> None:
         help="leave out runs short of their total_steps (a sweep in progress), naming them",
     )
     parser.add_argument(
-        "--revision", default="", help="the code revision of the runs, for --export and --geometry"
+        "--revision",
+        default="",
+        help="the code revision of runs that record none (or its short name); --export, --geometry",
     )
     args = parser.parse_args(argv)
     out = args.out or (

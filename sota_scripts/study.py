@@ -8,10 +8,11 @@ settings and its score as the study computed it (the mean evaluation return afte
 begins), unfinished trials listed with their status; writes ``<out>.csv`` (one row per trial)
 and ``<out>.png`` (score by trial with the running best, and against ν_d and ν_e) and prints the
 top trials by score as a markdown table, then the best configuration overall and the best of each
-kind as overrides for ``dyne_td3.py``. A run directory does not record its code revision:
-``--revision`` names it in the CSV. ``--jobs FILE --runs-dir DIR`` also writes the reruns of the
-best of each kind (the best overall among them; none for ``iso=none``, DynE-TD3 itself) on the
-reported seeds as a job file for ``docs/experiments/lanes.sh``, one run a line in
+kind as overrides for ``dyne_td3.py``. The CSV names each trial's code revision as its
+checkpoint records it; ``--revision`` names trials that record none (or is its short name).
+``--jobs FILE --runs-dir DIR`` also writes the reruns of the best of each kind (the best overall
+among them; none for ``iso=none``, DynE-TD3 itself) on the reported seeds as a job file for
+``docs/experiments/lanes.sh``, one run a line in
 ``DIR/tuned_<kind>/seed<s>``, with ``--job-args`` (the sweep's budget) after the trial's
 settings. Bad input exits with status 2.
 

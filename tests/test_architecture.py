@@ -13,7 +13,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "dyne_torchrl"
 
 #: Lowest first. A part may import its own layer's and lower layers' parts, never a higher one's.
 LAYERS = [
-    {"cache", "checkpoint"},  # files: the artifact cache, run checkpoints, atomic writes
+    {"cache", "checkpoint", "provenance"},  # files: artifact cache, checkpoints; code revision
     {"modules"},  # networks
     {"envs"},  # TorchRL env glue over the tasks of envs/ (dyne_envs)
     {"data"},  # random-behaviour datasets, plan returns

@@ -9,6 +9,7 @@ byte for byte.
 """
 
 import importlib.util
+import json
 import logging
 import subprocess
 import sys
@@ -20,6 +21,7 @@ from omegaconf import OmegaConf
 from test_dyne_td3_script import TINY_EMBEDDING
 
 from dyne_torchrl.checkpoint import CheckpointError
+from dyne_torchrl.config import ConfigError
 from dyne_torchrl.run_loop import RESUME_FREE_KEYS, config_differences
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -135,6 +137,32 @@ def test_a_resume_with_other_settings_is_refused_before_any_work(tmp_path, cache
     assert "total_steps" not in done.stderr.split("Only")[0]  # a setting a resume may change
     assert "Traceback" not in done.stderr
     assert (run_dir / "eval.csv").read_bytes() == before  # nothing was run or relabelled
+
+
+def test_a_resume_under_other_code_is_refused_and_each_part_is_recorded(
+    tmp_path, cache_dir, monkeypatch, caplog
+):
+    from dyne_torchrl import provenance
+
+    run_dir = tmp_path / "run"
+
+    def under(revision):
+        monkeypatch.setattr(provenance, "code_revision", lambda: revision)
+
+    under("a" * 40)
+    _in_process("td3", run_dir, cache_dir, "total_steps=200")
+    manifest = run_dir / "checkpoint" / "manifest.json"
+    assert json.loads(manifest.read_text())["code"] == [[0, "a" * 40]]
+    before = (run_dir / "eval.csv").read_bytes()
+    under("b" * 40 + provenance.DIRTY)
+    with pytest.raises(ConfigError, match=r"made by code revision a{40} and this is b{40}-dirty"):
+        _in_process("td3", run_dir, cache_dir, "total_steps=400", "resume=true")
+    assert (run_dir / "eval.csv").read_bytes() == before  # refused before any work
+    under("")  # not a checkout: nothing to compare, said, and recorded as unknown from there
+    with caplog.at_level(logging.WARNING):
+        _in_process("td3", run_dir, cache_dir, "total_steps=400", "resume=true")
+    assert "code revision of" in caplog.text and "is not a git checkout" in caplog.text
+    assert json.loads(manifest.read_text())["code"] == [[0, "a" * 40], [200, ""]]
 
 
 def test_resume_without_a_checkpoint_starts_fresh_and_says_so(tmp_path, cache_dir, caplog):
