@@ -139,20 +139,34 @@ def read_manifest(run_dir: Path) -> dict[str, Any]:
             manifest["replay"], dict
         ):
             raise ValueError("state_sha256 must be a string and replay a mapping")
+        code = manifest.get("code") or []
+        if not isinstance(code, list) or not all(
+            isinstance(part, list)
+            and len(part) == 2
+            and isinstance(part[0], int)
+            and isinstance(part[1], str)
+            for part in code
+        ):
+            raise ValueError("code must be a list of [step, revision] pairs")
     except (ValueError, KeyError, TypeError, AttributeError) as error:
         raise CheckpointError(f"{file} cannot be read ({error}). {fix}") from error
     return manifest
 
 
-def record_final_evaluation(run_dir: Path, history: list[tuple[int, float]]) -> None:
+def record_final_evaluation(
+    run_dir: Path, history: list[tuple[int, float]], code: list[list] | None = None
+) -> None:
     """Record the last evaluation of ``history``, that of a run that ended between two
     checkpoints, without moving its checkpoint: a longer ``total_steps`` later continues from
     that checkpoint, where the same run with the longer budget from the start also went on, and
-    drops this record. ``eval.csv`` gets the whole ``history``."""
+    drops this record. ``eval.csv`` gets the whole ``history``; ``code``, where given, replaces
+    the manifest's record of the code (the run's last part ran after the checkpoint)."""
     path = checkpoint_dir(Path(run_dir))
     manifest = read_manifest(run_dir)
     step, value = history[-1]
     manifest["final_evaluation"] = [int(step), float(value)]
+    if code is not None:
+        manifest["code"] = code
     _write_manifest(path, manifest)
     write_eval_log(run_dir, history)
 

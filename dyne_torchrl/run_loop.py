@@ -156,7 +156,7 @@ def check_resume(cfg: DictConfig, run_dir: Path) -> bool:
             + ", ".join(RESUME_FREE_KEYS)
             + " may change on a resume"
         )
-    check_code(manifest, run_dir)
+    check_code(manifest, run_dir, cfg)
     return True
 
 
@@ -166,25 +166,46 @@ def last_code(manifest: Mapping[str, Any]) -> str:
     return str(code[-1][1]) if code else ""
 
 
-def check_code(manifest: Mapping[str, Any], run_dir: Path) -> None:
+def check_code(manifest: Mapping[str, Any], run_dir: Path, cfg: DictConfig) -> None:
     """Refuse (a :class:`ConfigError`) to resume a run under other code than it last ran: the
-    resumed run would not be the run it was. Unknown on either side is logged, not refused."""
+    resumed run would not be the run it was. A run that has nothing left to run (finished, its
+    budget not raised) resumes under any code: it only exits. Unknown code on either side is
+    logged, not refused."""
     recorded, current = last_code(manifest), provenance.code_revision()
-    if not provenance.same_code(recorded, current):
-        fix = recorded.removesuffix(provenance.DIRTY)
-        raise ConfigError(
-            f"resume=true, but the checkpoint in {run_dir} was made by code revision {recorded} "
-            f"and this is {current}: resumed, it would not be the same run. Resume it from a "
-            f"checkout of that commit (git worktree add ../dyne-{fix[:7]} {fix}; pip install -e "
-            "it in its own venv), or drop resume=true and start the run in a new directory."
-        )
-    if not recorded or not current:
-        log.warning(
-            "resume=true: the code revision of %s is unknown (%s), so whether it resumes under "
-            "the code it ran cannot be checked.",
+    if provenance.same_code(recorded, current):
+        if not recorded or not current:
+            why = (
+                "its checkpoint does not record it" if not recorded else provenance.unknown_reason()
+            )
+            log.warning(
+                "resume=true: the code revision of %s cannot be compared (%s), so whether it "
+                "resumes under the code it ran is not checked.",
+                run_dir,
+                why,
+            )
+        return
+    history = checkpoint.read_eval_log(run_dir)
+    if history and history[-1][0] >= cfg.total_steps:
+        log.info(
+            "resume=true: %s is finished (step %d); made by code revision %s, this is %s.",
             run_dir,
-            "not recorded in its checkpoint" if not recorded else "this code is not a git checkout",
+            history[-1][0],
+            recorded,
+            current,
         )
+        return
+    if provenance.is_commit(recorded):
+        fix = (
+            f"Resume it from a checkout of that commit (git worktree add ../dyne-{recorded[:7]} "
+            f"{recorded}; pip install -e it in its own venv), or drop"
+        )
+    else:  # an edited tree, which no checkout brings back
+        fix = "Restore the code it ran (those edits, on that commit) to resume it, or drop"
+    raise ConfigError(
+        f"resume=true, but the checkpoint in {run_dir} was made by code revision {recorded} and "
+        f"this is {current}: resumed, it would not be the same run. {fix} resume=true and start "
+        "the run in a new directory."
+    )
 
 
 @contextmanager
@@ -288,7 +309,7 @@ class CheckpointedRun:
             return self._checkpoint()
         value = self._evaluate(steps)
         self.history.append((steps, value))
-        checkpoint.record_final_evaluation(self.run_dir, self.history)
+        checkpoint.record_final_evaluation(self.run_dir, self.history, self.code)
         self.logger.log_scalar("eval/return", value, step=steps)
         return value
 

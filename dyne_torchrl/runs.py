@@ -143,22 +143,30 @@ def read_run(eval_file: Path) -> Run:
     )
 
 
+#: A part of a run whose code its checkpoint does not record (resumed from a checkpoint written
+#: before the record, or run from code that is no checkout), in :attr:`Run.revision`.
+UNKNOWN_PART = "?"
+
+
 def recorded_revision(run_dir: Path) -> str:
     """The code revision ``run_dir``'s checkpoint records (``dyne_torchrl.provenance``): ""
-    without a checkpoint or a record (a run from before it), the known revisions of its parts
-    joined by "+" when they differ. An unreadable manifest is a :class:`ResultsError`."""
+    without a checkpoint or a record (a run from before it, or of unknown code throughout);
+    the revisions of its parts joined by "+" when they differ, :data:`UNKNOWN_PART` for a part
+    of unknown code. An unreadable manifest is a :class:`ResultsError`."""
     path = checkpoint_dir(run_dir)
     if path is None:
         return ""
     try:
         code = json.loads((path / MANIFEST).read_text()).get("code") or []
-        revisions = [str(revision) for _, revision in code]
+        parts = [str(revision) or UNKNOWN_PART for _, revision in code]
     except (OSError, ValueError, AttributeError, TypeError) as err:
         raise ResultsError(
             f"{path / MANIFEST} cannot be read ({type(err).__name__}: {err}): the run's record "
             "of its code is lost. Remove that run or run it again."
         ) from err
-    return "+".join(dict.fromkeys(revision for revision in revisions if revision))
+    if set(parts) <= {UNKNOWN_PART}:
+        return ""
+    return "+".join(dict.fromkeys(parts))
 
 
 def _total_steps(get, config_file: Path) -> int | None:
@@ -289,28 +297,42 @@ COMMIT = re.compile(r"[0-9a-f]{40}")
 
 
 def names_revision(recorded: str, name: str) -> bool:
-    """Whether ``name`` (e.g. a short hash) names the ``recorded`` revision: a run that records
-    none takes the name; a clean commit is named by a prefix of 7 or more digits; anything else
-    (a dirty tree, a run of several revisions) only by itself."""
-    if not recorded or not name:
-        return not recorded
+    """Whether ``name`` (e.g. a short hash) names the ``recorded`` revision of a run or of one
+    of its parts: a clean commit is named by a prefix of 7 or more digits; anything else (a
+    dirty tree) only by itself; nothing is named by "" or names an unknown one."""
+    if not recorded or not name or recorded == UNKNOWN_PART:
+        return False
     short = len(name) >= 7 and COMMIT.fullmatch(recorded) is not None
     return recorded == name or (short and recorded.startswith(name.lower()))
 
 
+def _unknown(run: Run) -> bool:
+    """Whether some part of ``run`` ran code that nothing records."""
+    return not run.revision or UNKNOWN_PART in run.revision.split("+")
+
+
 def written_revision(run: Run, revision: str) -> str:
-    """The revision a curves or geometry file gives ``run``: the caller's name for it when that
-    names what the run records (:func:`names_revision`), else the record."""
-    return revision if names_revision(run.revision, revision) else run.revision
+    """The revision a curves or geometry file gives ``run``: its record, each part that the
+    caller's ``revision`` names written as that name (a short hash), each part of unknown code
+    as ``revision`` (the caller's word, the only one there is)."""
+    if not run.revision:
+        return revision
+    parts = [
+        revision if part == UNKNOWN_PART or names_revision(part, revision) else part
+        for part in run.revision.split("+")
+    ]
+    return "+".join(dict.fromkeys(part or UNKNOWN_PART for part in parts))
 
 
 def require_revision(runs: Sequence[Run], revision: str) -> None:
-    """A :class:`ResultsError` naming the runs that neither record a code revision nor get one
-    (``revision`` names those only: a run's own record always wins, :func:`written_revision`)."""
-    if missing := [run_label(run) for run in runs if not (run.revision or revision)]:
+    """A :class:`ResultsError` naming the runs with a part of unknown code when ``revision``
+    does not name it (it names those parts only: a run's own record wins,
+    :func:`written_revision`)."""
+    if not revision and (missing := [run_label(run) for run in runs if _unknown(run)]):
         raise ResultsError(
-            f"No code revision for {', '.join(missing)}: its run directory does not record it "
-            "(a run from before the record); name the commit the runs came from (--revision)."
+            f"No code revision for {', '.join(missing)}: its checkpoint does not record the code "
+            "of the whole run (a run from before the record, or from a tree that is no git "
+            "checkout); name the commit the runs came from (--revision)."
         )
 
 

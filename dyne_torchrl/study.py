@@ -107,13 +107,19 @@ class Trial:
     def variant(self) -> str:
         """The variant name of the trial's settings as DynE-TD3 runs them
         (:func:`~dyne_torchrl.config.naming.variant_name`): the name its reruns on the reported
-        seeds carry in the curves files, e.g. ``iso-log-enc-TD3 (ν_d=0.0123, ν_e=0.0004)``. The
-        name rounds ν as :meth:`overrides` does, so the two always agree."""
+        seeds carry in the curves files (with study.py's default ``--job-args``, which set
+        nothing the name shows), e.g. ``iso-log-enc-TD3 (ν_d=0.0123, ν_e=0.0004)``. Named from
+        ν as :meth:`overrides` writes it (6 significant digits), so that a ν a hair from Table
+        1's, rerun at Table 1's, gets Table 1's name as its reruns do."""
+
+        def written(value: float) -> float:
+            return float(f"{value:g}")
+
         iso = {
             "kind": None if self.kind == "none" else self.kind,
             "target": self.target,
-            "decoder_coeff": self.nu_d,
-            "encoder_coeff": self.nu_e,
+            "decoder_coeff": written(self.nu_d),
+            "encoder_coeff": written(self.nu_e),
         }
         return variant_name({"agent": {"name": "dyne_td3"}, "iso": iso})
 
@@ -274,11 +280,16 @@ def write_study_csv(trials: Sequence[Trial], path: str | os.PathLike) -> Path:
 
 def read_study_csv(path: str | os.PathLike) -> list[Trial]:
     """The trials of a study's CSV (:func:`write_study_csv`), in its order: the committed history
-    that docs/ tables are made from. A row that does not read back (a number that is not one, a
-    status other than :data:`COMPLETE` with a score) is a :class:`ResultsError` naming its line."""
+    that docs/ tables are made from. A row that does not read back is a :class:`ResultsError`
+    naming its line: cells missing or extra, a number that is not one, an unknown kind or
+    target, a complete trial without a score, final return or the ν its target uses (or another
+    trial with a score), a trial number twice."""
     fix = "write it with `python sota_scripts/study.py SWEEP_DIR --out PATH`"
-    trials = []
+    trials: list[Trial] = []
     for line, row in enumerate(read_rows(path, STUDY_COLUMNS, "study", fix), start=2):
+        where = f"{path}, line {line}"
+        if None in row or None in row.values():
+            raise ResultsError(f"{where}: {len(STUDY_COLUMNS)} cells expected; {fix}.")
         try:
             trial = Trial(
                 number=int(row["trial"]),
@@ -293,18 +304,36 @@ def read_study_csv(path: str | os.PathLike) -> list[Trial]:
                 run_dir=row["run_dir"],
                 revision=row["revision"],
             )
-        except ValueError as err:
-            raise ResultsError(f"{path}, line {line}: {err}; {fix}.") from err
-        if trial.complete == math.isnan(trial.score) or trial.target not in TARGET_COEFFS:
-            raise ResultsError(
-                f"{path}, line {line}: status {trial.status!r} with score {row['score']!r} and "
-                f"target {trial.target!r} do not go together (a complete trial has a score, "
-                f"others none; targets: {', '.join(TARGET_COEFFS)}); {fix}."
-            )
+        except (TypeError, ValueError) as err:
+            raise ResultsError(f"{where}: {err}; {fix}.") from err
+        if problem := _trial_problem(trial, trials):
+            raise ResultsError(f"{where}: {problem}; {fix}.")
         trials.append(trial)
     if not trials:
         raise ResultsError(f"{path} lists no trial; {fix}.")
     return trials
+
+
+def _trial_problem(trial: Trial, before: Sequence[Trial]) -> str:
+    """What makes ``trial`` a row no study writes ("" if nothing)."""
+    if trial.kind != "none" and trial.kind not in ISO_NAMES:
+        return f"kind {trial.kind!r} is none of none, {', '.join(ISO_NAMES)}"
+    if trial.target not in TARGET_COEFFS:
+        return f"target {trial.target!r} is none of {', '.join(TARGET_COEFFS)}"
+    if any(other.number == trial.number for other in before):
+        return f"trial {trial.number} is listed twice (two studies in one file?)"
+    numbers = {"score": trial.score, "final return": trial.final_return}
+    if trial.kind != "none":
+        numbers |= {
+            f"nu_{map_[0]}": getattr(trial, f"nu_{map_[0]}") for map_ in TARGET_COEFFS[trial.target]
+        }
+    if trial.complete and (
+        missing := [name for name, value in numbers.items() if not math.isfinite(value)]
+    ):
+        return f"a complete trial without a finite {', '.join(missing)}"
+    if not trial.complete and not math.isnan(trial.score):
+        return f"status {trial.status!r} with a score (only a complete trial has one)"
+    return ""
 
 
 def kind_order(kind: str) -> tuple[int, str]:
@@ -352,7 +381,7 @@ def best_by_kind(trials: Sequence[Trial]) -> dict[str, Trial]:
 def tuned_label(trial: Trial, overall: Trial) -> str:
     """What a tuned configuration's claim says of it: "tuned iso-log-enc (study trial 7, best
     overall)", the seed's future work ("tune ν_e, ν_d for a fair evaluation")."""
-    best = ", best overall" if trial.number == overall.number else ""
+    best = ", best overall" if trial is overall else ""
     return (
         f"tuned {ISO_NAMES[trial.kind]}{TARGET_NAMES[trial.target]} "
         f"(study trial {trial.number}{best})"
@@ -373,7 +402,7 @@ def study_summary(trials: Sequence[Trial], top: int = 10) -> str:
     ]
     for kind, trial in best_by_kind(trials).items():
         name = "DynE-TD3 (no regularizer)" if kind == "none" else ISO_NAMES[kind]
-        mark = " (best overall)" if trial.number == overall.number else ""
+        mark = " (best overall)" if trial is overall else ""
         lines.append(
             f"| {name}{mark} | {trial.number} | {trial.score:.2f} | {trial.variant()} "
             f"| `{trial.overrides()}` |"

@@ -158,10 +158,25 @@ def test_the_csv_reads_back_to_the_same_trials(tmp_path):
     [
         (lambda text: text.replace("trial,", "trail,", 1), "is not a study file: its header"),
         (lambda text: text.replace(",100,300,", ",100,3e2x,", 1), "line 2: invalid literal"),
-        (lambda text: text.replace(",-30.0,", ",,", 1), "line 2: status 'complete' with score"),
+        (lambda text: text.replace(",-30.0,", ",,", 1), "line 2: a complete trial without a "),
+        (lambda text: text.replace("complete,", "stopped,", 1), "'stopped' with a score"),
+        (lambda text: text.replace(",log,", ",logg,", 1), "line 2: kind 'logg' is none of"),
+        (lambda text: text.rsplit(",", 1)[0] + "\n", "line 2: 13 cells expected"),
+        (lambda text: text.rstrip("\n") + ",extra\n", "line 2: 13 cells expected"),
+        (lambda text: text + text.split("\n", 1)[1], "line 3: trial 0 is listed twice"),
         (lambda text: text.split("\n")[0] + "\n", "lists no trial"),
     ],
-    ids=["header", "number", "complete without score", "empty"],
+    ids=[
+        "header",
+        "number",
+        "complete without score",
+        "score not complete",
+        "kind",
+        "short",
+        "long",
+        "twice",
+        "empty",
+    ],
 )
 def test_a_corrupt_study_csv_is_refused_naming_the_line(tmp_path, edit, message):
     write_trial(tmp_path / "sweep", 0, [(0, -90.0), (100, -40.0), (200, -30.0), (300, -20.0)])
@@ -185,8 +200,10 @@ def trial(number, kind, target, nu_d, nu_e=math.nan, score=-12.0):
         ),
         (trial(4, "harmonic", "decoder", 0.1, 0.5), "iso-harmonic-TD3 (ν_d=0.1)"),
         (trial(5, "iso", "encoder", 0.2, 3.3e-5), "iso-enc-only-TD3 (ν_e=3.3e-05)"),
+        # A hair from Table 1's ν_d: rerun at 0.0001 (6 digits), so named as Table 1's.
+        (trial(6, "iso", "decoder", 1e-4 * (1 + 1e-9)), "iso-TD3"),
     ],
-    ids=["log both", "harmonic decoder", "iso encoder"],
+    ids=["log both", "harmonic decoder", "iso encoder", "Table 1's"],
 )
 def test_a_trials_variant_is_the_name_its_reruns_get(tuned, name):
     assert tuned.variant() == name

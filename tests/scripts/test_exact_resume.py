@@ -146,22 +146,27 @@ def test_a_resume_under_other_code_is_refused_and_each_part_is_recorded(
 
     run_dir = tmp_path / "run"
 
-    def under(revision):
+    def under(revision, why=""):
         monkeypatch.setattr(provenance, "code_revision", lambda: revision)
+        monkeypatch.setattr(provenance, "unknown_reason", lambda: why)
 
     under("a" * 40)
     _in_process("td3", run_dir, cache_dir, "total_steps=200")
     manifest = run_dir / "checkpoint" / "manifest.json"
     assert json.loads(manifest.read_text())["code"] == [[0, "a" * 40]]
     before = (run_dir / "eval.csv").read_bytes()
-    under("b" * 40 + provenance.DIRTY)
-    with pytest.raises(ConfigError, match=r"made by code revision a{40} and this is b{40}-dirty"):
+    under("b" * 40)
+    with pytest.raises(ConfigError, match=r"made by code revision a{40} and this is b{40}: .*"
+                       r"git worktree add \.\./dyne-aaaaaaa a{40}"):  # fmt: skip
         _in_process("td3", run_dir, cache_dir, "total_steps=400", "resume=true")
     assert (run_dir / "eval.csv").read_bytes() == before  # refused before any work
-    under("")  # not a checkout: nothing to compare, said, and recorded as unknown from there
+    with caplog.at_level(logging.INFO):  # finished, nothing to run: it only exits
+        _in_process("td3", run_dir, cache_dir, "total_steps=200", "resume=true")
+    assert "is finished (step 200); made by code revision" in caplog.text
+    under("", "/x is not a git checkout")  # nothing to compare: said, and recorded as unknown
     with caplog.at_level(logging.WARNING):
         _in_process("td3", run_dir, cache_dir, "total_steps=400", "resume=true")
-    assert "code revision of" in caplog.text and "is not a git checkout" in caplog.text
+    assert "cannot be compared (/x is not a git checkout)" in caplog.text
     assert json.loads(manifest.read_text())["code"] == [[0, "a" * 40], [200, ""]]
 
 
