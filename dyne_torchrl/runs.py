@@ -16,7 +16,6 @@ for the others, only where it names what they record (a short hash): a run's rec
 from __future__ import annotations
 
 import csv
-import json
 import os
 import re
 from collections.abc import Iterable, Sequence
@@ -31,10 +30,11 @@ from omegaconf.errors import OmegaConfBaseException
 from dyne_torchrl.anchors import PUBLISHED, AnchorError, is_seed_file, read_seed_curves
 from dyne_torchrl.checkpoint import (
     EVAL_LOG,
-    MANIFEST,
+    CheckpointError,
     atomic_file,
     checkpoint_dir,
     read_eval_log,
+    read_manifest,
 )
 from dyne_torchrl.config import ConfigError
 from dyne_torchrl.config.naming import variant_name
@@ -153,17 +153,13 @@ def recorded_revision(run_dir: Path) -> str:
     without a checkpoint or a record (a run from before it, or of unknown code throughout);
     the revisions of its parts joined by "+" when they differ, :data:`UNKNOWN_PART` for a part
     of unknown code. An unreadable manifest is a :class:`ResultsError`."""
-    path = checkpoint_dir(run_dir)
-    if path is None:
+    if checkpoint_dir(run_dir) is None:
         return ""
-    try:
-        code = json.loads((path / MANIFEST).read_text()).get("code") or []
-        parts = [str(revision) or UNKNOWN_PART for _, revision in code]
-    except (OSError, ValueError, AttributeError, TypeError) as err:
-        raise ResultsError(
-            f"{path / MANIFEST} cannot be read ({type(err).__name__}: {err}): the run's record "
-            "of its code is lost. Remove that run or run it again."
-        ) from err
+    try:  # the checkpoint's own reader, which checks the record's shape
+        code = read_manifest(run_dir).get("code") or []
+    except CheckpointError as err:
+        raise ResultsError(f"{err} (The run's record of its code is lost with it.)") from err
+    parts = [revision or UNKNOWN_PART for _, revision in code]
     if set(parts) <= {UNKNOWN_PART}:
         return ""
     return "+".join(dict.fromkeys(parts))

@@ -181,12 +181,12 @@ def read_trial(run_dir: Path, sweep_dir: Path, revision: str = "") -> Trial:
         )
     total_steps, every = int(get("total_steps")), int(get("eval_every"))
     expected = math.ceil(total_steps / every) + 1  # step 0, then one per segment
-    evaluations, score, final, recorded = 0, math.nan, math.nan, ""
+    evaluations, score, final, code = 0, math.nan, math.nan, revision
     if not (run_dir / EVAL_LOG).is_file():
         status = f"not started: no {EVAL_LOG}"
     else:
         run = read_run(run_dir / EVAL_LOG)  # refuses a corrupt eval.csv, naming it
-        evaluations, recorded = len(run.steps), run.revision
+        evaluations, code = len(run.steps), written_revision(run, revision)
         if evaluations < expected or run.steps[-1] < total_steps:
             status = f"incomplete: {evaluations} of {expected} evaluations"
         else:
@@ -208,7 +208,7 @@ def read_trial(run_dir: Path, sweep_dir: Path, revision: str = "") -> Trial:
         score=score,
         final_return=final,
         run_dir=run_dir.relative_to(sweep_dir).as_posix(),
-        revision=written_revision(run, revision) if recorded else revision,
+        revision=code,
     )
 
 

@@ -11,6 +11,7 @@ import subprocess
 import pytest
 from test_results import write_run
 
+from dyne_torchrl.checkpoint import file_sha256
 from dyne_torchrl.provenance import DIRTY, _revision, is_commit, same_code
 from dyne_torchrl.runs import find_runs, names_revision, read_curves, write_curves
 from dyne_torchrl.variants import ResultsError
@@ -89,7 +90,8 @@ def _record(run_dir, code):
     """A checkpoint directory whose manifest records ``code``, as the run loop writes it."""
     (run_dir / "checkpoint").mkdir(exist_ok=True)
     (run_dir / "checkpoint" / "state.pt").write_bytes(b"")
-    manifest = {"format": 2, "code": code, "config": {}, "replay": {}, "replay_written": 0}
+    manifest = {"format": 2, "code": code, "config": {}, "replay": {}, "replay_written": 0,
+                "state_sha256": file_sha256(run_dir / "checkpoint" / "state.pt")}  # fmt: skip
     (run_dir / "checkpoint" / "manifest.json").write_text(json.dumps(manifest))
 
 
