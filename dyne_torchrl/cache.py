@@ -5,7 +5,8 @@ An artifact is a directory ``<cache_dir>/<kind>-<hash>``, where ``hash`` is a di
 holds a ``manifest.json`` (kind and key, written last) next to the artifact's own files.
 
 - Builds are atomic: the content is written to a temporary sibling directory which is renamed
-  into place once complete, so a crashed build never leaves a half-written artifact behind.
+  into place once complete, so a crashed build never leaves a half-written artifact behind;
+  the next build of that artifact deletes the temporary directory a killed builder left.
 - Builds are exclusive: an advisory file lock serializes concurrent builders of the same
   artifact (e.g. the jobs of a Hydra multirun), and the later ones reuse the first one's result.
 - Reuse is checked: the manifest of an existing artifact must match the expected key, and a
@@ -114,6 +115,18 @@ def file_lock(path: Path) -> Iterator[None]:
             fcntl.flock(handle, fcntl.LOCK_UN)
 
 
+def _remove_leftovers(path: Path) -> None:
+    """Deletes the temporary siblings of ``path`` that killed builders left behind.
+
+    A build's temporary directory is only ever made while its artifact's lock is held, so one
+    found by the lock's holder belongs to a builder that died without its cleanup (SIGKILL,
+    a power cut): it is never anyone's work in progress.
+    """
+    for leftover in path.parent.glob(f".{path.name}.*.tmp"):
+        logger.info("Removing %s, the leftover of a killed build", leftover)
+        shutil.rmtree(leftover, ignore_errors=True)
+
+
 def _fix(path: Path) -> str:
     return f"Delete that artifact directory; it is rebuilt on the next run: rm -r '{path}'"
 
@@ -167,6 +180,7 @@ def build_or_load(
         if reused:
             logger.info("Reusing %s %s", kind, path)
         else:
+            _remove_leftovers(path)
             logger.info("Building %s %s", kind, path)
             # A hidden sibling on the same filesystem, so that the final rename is atomic.
             tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")

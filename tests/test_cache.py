@@ -1,5 +1,8 @@
 import json
 import re
+import subprocess
+import sys
+import time
 
 import pytest
 
@@ -45,6 +48,42 @@ def test_a_failed_build_leaves_nothing_behind(tmp_path):
     with pytest.raises(RuntimeError, match="boom"):
         build_or_load(tmp_path, "thing", {"x": 1}, failing, _load)
     assert [p.name for p in tmp_path.iterdir() if not p.name.endswith(".lock")] == []
+
+
+_KILLED_BUILDER = """
+import sys, time
+from pathlib import Path
+from dyne_torchrl.cache import build_or_load
+
+def build(path):
+    (path / "partial").write_text("half")
+    Path(sys.argv[2]).write_text("building")
+    time.sleep(600)
+
+build_or_load(sys.argv[1], "thing", {"x": 1}, build, lambda path, manifest: None)
+"""
+
+
+def test_a_killed_builders_leftover_is_removed_by_the_next_build(tmp_path):
+    cache, started = tmp_path / "cache", tmp_path / "started"
+    builder = subprocess.Popen([sys.executable, "-c", _KILLED_BUILDER, str(cache), str(started)])
+    try:
+        deadline = time.monotonic() + 60
+        while not started.exists():
+            assert builder.poll() is None and time.monotonic() < deadline, "builder never ran"
+            time.sleep(0.05)
+    finally:
+        builder.kill()  # SIGKILL: its cleanup never runs
+        builder.wait()
+    path = artifact_path(cache, "thing", {"x": 1})
+    assert len(list(cache.glob(f".{path.name}.*.tmp"))) == 1  # what the kill left
+    other = cache / f".{artifact_path(cache, 'thing', {'x': 2}).name}.{'0' * 32}.tmp"
+    other.mkdir()  # another key's: not this build's to judge
+
+    assert build_or_load(cache, "thing", {"x": 1}, _build, _load) == (42, {"note": "built"})
+    assert sorted(p.name for p in cache.iterdir() if not p.name.endswith(".lock")) == sorted(
+        [path.name, other.name]
+    )
 
 
 def test_mismatched_incomplete_or_corrupt_artifacts_raise(tmp_path):
