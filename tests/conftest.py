@@ -4,6 +4,17 @@ import os
 
 import pytest
 
+
+def pytest_configure(config):
+    """Under pytest-xdist (``-n``), every worker and the scripts it starts use one thread.
+
+    The workers already share out the cores: a torch in each taking every core would run
+    ``workers x cores`` threads on them, slower than one at a time. Set here, before the workers
+    start, so that they inherit it (torch reads it at import); a value the user set is kept.
+    """
+    if config.getoption("numprocesses", default=None):
+        os.environ.setdefault("OMP_NUM_THREADS", "1")
+
 SHARED_REFERENCE = os.path.join(
     os.path.dirname(__file__), "..", "..", "shared", "reference", "reacher_family"
 )
