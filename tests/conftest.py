@@ -15,6 +15,7 @@ def pytest_configure(config):
     if config.getoption("numprocesses", default=None):
         os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+
 SHARED_REFERENCE = os.path.join(
     os.path.dirname(__file__), "..", "..", "shared", "reference", "reacher_family"
 )
