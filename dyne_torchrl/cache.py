@@ -6,7 +6,7 @@ holds a ``manifest.json`` (kind and key, written last) next to the artifact's ow
 
 - Builds are atomic: the content is written to a temporary sibling directory which is renamed
   into place once complete, so a crashed build never leaves a half-written artifact behind;
-  the next build of that artifact deletes the temporary directory a killed builder left.
+  the next build or load of that artifact deletes the temporary directory a killed builder left.
 - Builds are exclusive: an advisory file lock serializes concurrent builders of the same
   artifact (e.g. the jobs of a Hydra multirun), and the later ones reuse the first one's result.
 - Reuse is checked: the manifest of an existing artifact must match the expected key, and a
@@ -176,11 +176,11 @@ def build_or_load(
     """
     path = artifact_path(cache_dir, kind, key)
     with file_lock(path.with_name(path.name + ".lock")):
+        _remove_leftovers(path)  # also beside a built artifact: no later build would see them
         reused = path.exists()
         if reused:
             logger.info("Reusing %s %s", kind, path)
         else:
-            _remove_leftovers(path)
             logger.info("Building %s %s", kind, path)
             # A hidden sibling on the same filesystem, so that the final rename is atomic.
             tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")

@@ -64,7 +64,7 @@ build_or_load(sys.argv[1], "thing", {"x": 1}, build, lambda path, manifest: None
 """
 
 
-def test_a_killed_builders_leftover_is_removed_by_the_next_build(tmp_path):
+def test_a_killed_builders_leftover_is_removed_by_the_next_build_or_load(tmp_path):
     cache, started = tmp_path / "cache", tmp_path / "started"
     builder = subprocess.Popen([sys.executable, "-c", _KILLED_BUILDER, str(cache), str(started)])
     try:
@@ -84,6 +84,12 @@ def test_a_killed_builders_leftover_is_removed_by_the_next_build(tmp_path):
     assert sorted(p.name for p in cache.iterdir() if not p.name.endswith(".lock")) == sorted(
         [path.name, other.name]
     )
+    # A leftover beside an artifact that exists (its build was redone by a later process) goes
+    # at the next load: no build of that key will ever run again to see it.
+    late = cache / f".{path.name}.{'1' * 32}.tmp"
+    late.mkdir()
+    assert build_or_load(cache, "thing", {"x": 1}, _build, _load) == (42, {"note": "built"})
+    assert not late.exists() and other.exists()
 
 
 def test_mismatched_incomplete_or_corrupt_artifacts_raise(tmp_path):
