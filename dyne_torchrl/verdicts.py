@@ -11,17 +11,24 @@ numbers, applied in this order to the numbers as the table prints them (2 decima
   (:func:`~dyne_torchrl.decoder_null.decoder_noise_sd`, the null draws' pooled within-seed SD):
 
   1. **supported** when the effect's interval lies above 0 and the rank test puts X above the
-     null (one-sided p < :data:`ALPHA`): a gain, however small (the reason says when it is
-     smaller than δ);
+     null at level :data:`ALPHA` for the whole table: its one-sided p, Holm-adjusted over the
+     table's claims (:func:`holm_adjusted`), is below ALPHA; a gain, however small (the reason
+     says when it is smaller than δ);
   2. **not supported** when the interval's upper end lies below δ (and, by 1, the interval
      does not lie above 0): the runs exclude a gain as large as the noise of one redrawn decoder;
   3. **cannot tell at this n** otherwise: the interval holds 0 and reaches δ.
 
 - against ``versus``: supported when the paired difference's interval lies above 0, not supported
   when its upper end is at or below 0, cannot tell otherwise;
-- the claim: supported when both parts are, not supported when either is not, else cannot tell;
+- the claim: supported when both parts are, not supported when either is not, else cannot tell
+  (a claim must pass both, so the second part needs no correction of its own);
   on fewer than :data:`MIN_SEEDS` seeds (in either part) always "cannot tell at this n": a
   percentile interval over 3 seeds is about their range, not a confidence interval.
+
+The table settles several claims at once; without Holm's correction one of 6-10 claims would
+pass rule 1 by chance far more often than 1 time in 20 when none holds. The family is every claim
+of the table, those without runs yet counted with p = 1, so that a verdict does not move as other
+rows fill in, except through their own p.
 
 δ is a choice, stated with every table, and an estimate from the null's draws: with few draws
 it moves between refreshes of the table, and so can a verdict that rests on it (rule 2). Percentile
@@ -97,25 +104,39 @@ def tuned_claims(trials: Sequence[Trial]) -> list[Claim]:
     ]
 
 
+def holm_adjusted(p_values: Sequence[float]) -> list[float]:
+    """Holm's step-down adjustment of m p-values, in their order: with ``p_(1) <= ... <=
+    p_(m)`` sorted, ``p~_(i) = max_{j <= i} min(1, (m - j + 1) p_(j))``. Rejecting where
+    ``p~ < alpha`` keeps the chance of any false rejection among the m at most alpha, whatever
+    the tests' dependence (Holm 1979)."""
+    m = len(p_values)
+    adjusted, running = [1.0] * m, 0.0
+    for rank, index in enumerate(sorted(range(m), key=lambda i: p_values[i])):
+        running = max(running, min(1.0, (m - rank) * p_values[index]))
+        adjusted[index] = running
+    return adjusted
+
+
 def _shown(value: float) -> float:
     return round(value, DECIMALS)
 
 
-def null_part(comparison: NullComparison, margin: float | None) -> tuple[str, str]:
+def null_part(comparison: NullComparison, margin: float | None, p_holm: float) -> tuple[str, str]:
     """The verdict against the null and why (rules 1-3 of the module), ``margin`` = δ (None:
-    not yet measured, so only rule 1 can decide)."""
+    not yet measured, so only rule 1 can decide), ``p_holm`` the rank test's p above the null
+    after Holm's adjustment over the table's claims."""
     low, high = _shown(comparison.low), _shown(comparison.high)
-    if low > 0 and comparison.p_above < ALPHA:
+    if low > 0 and p_holm < ALPHA:
         small = margin is not None and high < _shown(margin)
         size = f", smaller than δ = {margin:.{DECIMALS}f}" if small else ""
-        return SUPPORTED, f"interval above 0, p above = {comparison.p_above:.3g}{size}"
+        return SUPPORTED, f"interval above 0, Holm p = {p_holm:.3g}{size}"
     if margin is None:
         return CANNOT_TELL, "no δ yet (the null needs 2 or more draws on some seed)"
     if high < _shown(margin):
         where = "below the null" if high < 0 else f"upper end < δ = {margin:.{DECIMALS}f}"
         return NOT_SUPPORTED, f"no gain as large as one redrawn decoder's noise, {where}"
     if low > 0:
-        return CANNOT_TELL, f"interval above 0 but p above = {comparison.p_above:.3g}"
+        return CANNOT_TELL, f"interval above 0 but Holm p = {p_holm:.3g}"
     return CANNOT_TELL, f"interval holds 0 and reaches δ = {margin:.{DECIMALS}f}"
 
 
@@ -138,23 +159,25 @@ def combined(*words: str) -> str:
 def _cells(
     claim: Claim,
     comparison: NullComparison | None,
+    p_holm: float,
     margin: float | None,
     versus: tuple[float, float, float, int] | None,
     versus_name: str | None,
     has_runs: bool,
 ) -> tuple[list[str], int | None]:
     if comparison is None:
-        dashes = ["-"] * (3 if versus_name else 2)
+        dashes = ["-"] * (4 if versus_name else 3)
         why = "no seed it shares with the null yet" if has_runs else "no runs yet"
         return [claim.label, claim.variant, "0", *dashes, why], None
     n = len(comparison.ranks)
-    parts = [null_part(comparison, margin)]
+    parts = [null_part(comparison, margin, p_holm)]
     cells = [
         claim.label,
         claim.variant,
         str(n),
         f"{comparison.effect:+.2f} [{comparison.low:+.2f}, {comparison.high:+.2f}]",
         f"{comparison.p_above:.3g}",
+        f"{p_holm:.3g}",
     ]
     fewest = n
     if versus_name:
@@ -213,15 +236,24 @@ def verdict_table(
         draws, scores = draw_lists(null), scores_by_variant(runs, env, score)
         margin = decoder_noise_sd(null)
         paired = paired_difference(scores, versus, seed, reps) if versus else {}
-        head = ["claim", "variant", "n", "effect vs null", "p above"]
+        head = ["claim", "variant", "n", "effect vs null", "p above", "Holm p"]
         head += [f"Δ vs {versus}"] if versus else []
         lines += ["", f"### {env_title(env)}", "", "| " + " | ".join([*head, "verdict"]) + " |"]
         lines.append("|" + "---|" * (len(head) + 1))
-        for claim in claims:
-            values = scores.get(claim.variant, {})
-            comparison = compare_with_null(values, draws, seed, reps) if values else None
+        comparisons = [
+            compare_with_null(values, draws, seed, reps) if values else None
+            for values in (scores.get(claim.variant, {}) for claim in claims)
+        ]
+        family = holm_adjusted([c.p_above if c else 1.0 for c in comparisons])
+        for claim, comparison, p_holm in zip(claims, comparisons, family, strict=True):
             cells, n = _cells(
-                claim, comparison, margin, paired.get(claim.variant), versus, bool(values)
+                claim,
+                comparison,
+                p_holm,
+                margin,
+                paired.get(claim.variant),
+                versus,
+                bool(scores.get(claim.variant)),
             )
             counts |= {n} if n else set()
             lines.append("| " + " | ".join(cells) + " |")
@@ -251,11 +283,13 @@ def verdict_table(
         f"ν = 0, the decoder alone redrawn){' and ' + versus if versus else ''}. Effect vs null: "
         f"mean over seeds of the score minus its seed's null mean, {CONFIDENCE:.0%} "
         f"percentile-bootstrap interval over seeds and null draws ({reps} resamples); p above: "
-        f"the exact rank test's one-sided p{against}. Verdict (dyne_torchrl.verdicts), in this "
-        f"order on the printed numbers: supported when the interval lies above 0 and p < "
-        f"{ALPHA:g}; not supported when its upper end lies below δ, one run's decoder noise (the "
-        f"runs exclude a gain that large); otherwise cannot tell at this n, and always below "
-        f"{MIN_SEEDS} seeds.{versus_rule} δ is estimated from the null's draws; percentile "
+        f"the exact rank test's one-sided p; Holm p: that p after Holm's step-down adjustment "
+        f"over the table's {len(claims)} claims (claims without runs count as p = 1){against}. "
+        f"Verdict (dyne_torchrl.verdicts), in this order on the printed numbers: supported when "
+        f"the interval lies above 0 and Holm p < {ALPHA:g}; not supported when its upper end "
+        f"lies below δ, one run's decoder noise (the runs exclude a gain that large); "
+        f"otherwise cannot tell at this n, and always below {MIN_SEEDS} seeds.{versus_rule} "
+        "δ is estimated from the null's draws; percentile "
         "intervals at so few seeds are narrower than confidence intervals. "
         + few_seeds_caveat(counts, "each interval", "the effect")
     )

@@ -20,6 +20,7 @@ from dyne_torchrl.verdicts import (
     SUPPORTED,
     Claim,
     combined,
+    holm_adjusted,
     null_part,
     parse_claims,
     tuned_claims,
@@ -34,32 +35,54 @@ def comparison(effect, low, high, p_above=0.01, n=6):
     return NullComparison(effect, low, high, seeds, sizes, p_above, 1 - p_above, differences)
 
 
+def judged(comparison, margin):
+    """The null part with the comparison's own p as the Holm p (a family of one claim)."""
+    return null_part(comparison, margin, comparison.p_above)
+
+
+def test_holm_adjusts_in_step_down_order_by_hand():
+    # sorted: 0.005 x 4 = 0.02, 0.01 x 3 = 0.03, 0.03 x 2 = 0.06, 0.04 x 1 = 0.04 -> max 0.06
+    assert holm_adjusted([0.01, 0.04, 0.03, 0.005]) == pytest.approx([0.03, 0.06, 0.06, 0.02])
+    assert holm_adjusted([0.3, 0.9]) == [0.6, 0.9]  # capped at 1 only where needed
+    assert holm_adjusted([0.6, 0.9]) == [1.0, 1.0]
+    assert holm_adjusted([0.02]) == [0.02]  # one claim: its own p
+    assert holm_adjusted([]) == []
+
+
+def test_a_claim_passes_rule_1_on_its_holm_p_not_its_raw_p():
+    # p = 0.01 passes alone; as one of 6 claims (x 6 = 0.06) it does not.
+    strong = comparison(0.8, 0.3, 1.2, p_above=0.01)
+    assert null_part(strong, 0.5, 0.01)[0] == SUPPORTED
+    word, reason = null_part(strong, 0.5, holm_adjusted([0.01, *[1.0] * 5])[0])
+    assert word == CANNOT_TELL and reason == "interval above 0 but Holm p = 0.06"
+
+
 def test_the_null_part_follows_the_rule_in_its_order():
     margin = 0.5
     # Rule 1: above 0 and above the null by the rank test, even when smaller than δ.
-    assert null_part(comparison(0.8, 0.3, 1.2), margin) == (
-        SUPPORTED, "interval above 0, p above = 0.01"
+    assert judged(comparison(0.8, 0.3, 1.2), margin) == (
+        SUPPORTED, "interval above 0, Holm p = 0.01"
     )  # fmt: skip
-    word, reason = null_part(comparison(0.2, 0.1, 0.4), margin)
+    word, reason = judged(comparison(0.2, 0.1, 0.4), margin)
     assert word == SUPPORTED and reason.endswith("smaller than δ = 0.50")
     # Above 0 but the rank test does not put it above the null, and it reaches δ.
-    word, reason = null_part(comparison(0.8, 0.3, 1.2, p_above=0.2), margin)
-    assert word == CANNOT_TELL and "p above = 0.2" in reason
+    word, reason = judged(comparison(0.8, 0.3, 1.2, p_above=0.2), margin)
+    assert word == CANNOT_TELL and "Holm p = 0.2" in reason
     # Rule 2: the upper end below δ excludes a gain of one redraw's noise.
-    word, reason = null_part(comparison(0.1, -0.2, 0.4), margin)
+    word, reason = judged(comparison(0.1, -0.2, 0.4), margin)
     assert word == NOT_SUPPORTED and reason.endswith("upper end < δ = 0.50")
-    word, reason = null_part(comparison(-1.0, -1.5, -0.4), margin)
+    word, reason = judged(comparison(-1.0, -1.5, -0.4), margin)
     assert word == NOT_SUPPORTED and reason.endswith("below the null")
     # Rule 3: holds 0 and reaches δ; at δ itself it reaches it.
-    assert null_part(comparison(0.3, -0.2, 0.7), margin)[0] == CANNOT_TELL
-    assert null_part(comparison(0.2, -0.1, 0.5), margin)[0] == CANNOT_TELL
+    assert judged(comparison(0.3, -0.2, 0.7), margin)[0] == CANNOT_TELL
+    assert judged(comparison(0.2, -0.1, 0.5), margin)[0] == CANNOT_TELL
     # The rule reads the numbers as printed: an upper end of 0.499 prints as δ's 0.50.
-    assert null_part(comparison(0.2, -0.1, 0.499), margin)[0] == CANNOT_TELL
+    assert judged(comparison(0.2, -0.1, 0.499), margin)[0] == CANNOT_TELL
     # ... and a lower end of 0.004 prints as 0.00, not above 0.
-    assert null_part(comparison(0.3, 0.004, 0.6), margin)[0] == CANNOT_TELL
+    assert judged(comparison(0.3, 0.004, 0.6), margin)[0] == CANNOT_TELL
     # Without δ only rule 1 can decide.
-    assert null_part(comparison(0.8, 0.3, 1.2), None)[0] == SUPPORTED
-    word, reason = null_part(comparison(0.1, -0.2, 0.4), None)
+    assert judged(comparison(0.8, 0.3, 1.2), None)[0] == SUPPORTED
+    word, reason = judged(comparison(0.1, -0.2, 0.4), None)
     assert word == CANNOT_TELL and reason.startswith("no δ yet")
 
 
@@ -118,21 +141,23 @@ def test_the_verdict_table(claim_sweep):
     # Effect +3 on every seed, above both draws and the baseline's run on all 6: p = 4^-6; its
     # interval carries the resampled null means only (each within ±0.4 of the seed's).
     assert iso[2] == "6" and iso[4] == f"{4.0**-6:.3g}"
+    # The smallest of the 5 claims' p: Holm multiplies it by 5.
+    assert iso[5] == f"{5 * 4.0**-6:.3g}"
     low, high = map(float, iso[3].removeprefix("+3.00 [").rstrip("]").split(", "))
     assert 2.6 < low < 3.0 < high < 3.4
     # Against TD3 (-20): 11 - 0.1 s over seeds 0-5.
-    assert iso[5].startswith("+10.75 [") and iso[5].endswith("(n=6)")
-    assert iso[6].startswith("**supported**")
+    assert iso[6].startswith("+10.75 [") and iso[6].endswith("(n=6)")
+    assert iso[7].startswith("**supported**") and "Holm p = " in iso[7]
     # δ: draws 0 and ±0.4 around each seed's mean, 2 degrees of freedom a seed: sqrt(0.32 / 2).
     assert "pooled within-seed SD of 18 null draws on 6 seeds) = 0.40." in table
     log = rows["iso-log-TD3"]
-    assert log[6].startswith("**not supported**: no gain as large as one redrawn decoder's noise")
+    assert log[7].startswith("**not supported**: no gain as large as one redrawn decoder's noise")
     assert float(log[3].split(", ")[1].rstrip("]")) < 0.40
     harmonic = rows["iso-harmonic-TD3"]
-    assert harmonic[2] == "2" and harmonic[6].startswith(f"**{CANNOT_TELL}**")
-    assert "2 < 5 seeds" in harmonic[6]
-    assert rows["iso-TD3 (ν_d=0.01)"][2:] == ["0", "-", "-", "-", "no runs yet |"]
-    assert rows["iso-enc-TD3"][6] == "no seed it shares with the null yet |"
+    assert harmonic[2] == "2" and harmonic[7].startswith(f"**{CANNOT_TELL}**")
+    assert "2 < 5 seeds" in harmonic[7]
+    assert rows["iso-TD3 (ν_d=0.01)"][2:] == ["0", "-", "-", "-", "-", "no runs yet |"]
+    assert rows["iso-enc-TD3"][7] == "no seed it shares with the null yet |"
     # Against TD3 on 3 seeds only: a 3-seed interval decides nothing, however far apart.
     fewer = [r for r in claim_sweep if not (r.variant == "TD3" and r.seed > 2)]
     rows = {
@@ -141,7 +166,7 @@ def test_the_verdict_table(claim_sweep):
         if " | " in line
     }
     assert (
-        rows["iso-TD3"][6].startswith(f"**{CANNOT_TELL}**") and "3 < 5 seeds" in rows["iso-TD3"][6]
+        rows["iso-TD3"][7].startswith(f"**{CANNOT_TELL}**") and "3 < 5 seeds" in rows["iso-TD3"][7]
     )
     # Without a null there is nothing to judge against.
     plain = [run for run in claim_sweep if run.variant != "DynE-TD3 (null)"]
@@ -187,6 +212,6 @@ def test_a_study_makes_the_claims_of_its_best_of_each_kind(claim_sweep):
         if " | " in line
     }
     assert rows["| tuned iso (study trial 1)"][-1].startswith("**supported**")
-    assert rows["| tuned iso-log (study trial 3)"][2:] == ["0", "-", "-", "no runs yet |"]
+    assert rows["| tuned iso-log (study trial 3)"][2:] == ["0", "-", "-", "-", "no runs yet |"]
     with pytest.raises(ResultsError, match="claims: none given"):
         verdict_table(claim_sweep, tuned_claims(trials[:1]), reps=10)
