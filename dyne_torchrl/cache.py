@@ -9,6 +9,10 @@ holds a ``manifest.json`` (kind and key, written last) next to the artifact's ow
   the next build or load of that artifact deletes the temporary directory a killed builder left.
 - Builds are exclusive: an advisory file lock serializes concurrent builders of the same
   artifact (e.g. the jobs of a Hydra multirun), and the later ones reuse the first one's result.
+  A cache shared by several machines (SLURM, Ray) needs a filesystem whose ``flock`` locks hold
+  across them (NFSv4 does; NFS mounted ``local_lock=flock`` or ``all``, Lustre's ``localflock``
+  do not): with node-local locks two builders would not exclude each other, and one would
+  delete the other's build in progress as a killed builder's leftover.
 - Reuse is checked: the manifest of an existing artifact must match the expected key, and a
   failure to read it is reported as an :class:`ArtifactError` naming the directory and the fix.
 - Reuse is verified: the manifest records a SHA-256 of every file, and every file is checked
@@ -25,6 +29,7 @@ import hashlib
 import json
 import logging
 import os
+import re
 import shutil
 import uuid
 from collections.abc import Callable, Iterator, Mapping
@@ -122,9 +127,11 @@ def _remove_leftovers(path: Path) -> None:
     found by the lock's holder belongs to a builder that died without its cleanup (SIGKILL,
     a power cut): it is never anyone's work in progress.
     """
+    name = re.compile(rf"\.{re.escape(path.name)}\.[0-9a-f]{{32}}\.tmp")  # build_or_load's tmp
     for leftover in path.parent.glob(f".{path.name}.*.tmp"):
-        logger.info("Removing %s, the leftover of a killed build", leftover)
-        shutil.rmtree(leftover, ignore_errors=True)
+        if leftover.is_dir() and name.fullmatch(leftover.name):
+            logger.info("Removing %s, the leftover of a killed build", leftover)
+            shutil.rmtree(leftover, ignore_errors=True)
 
 
 def _fix(path: Path) -> str:

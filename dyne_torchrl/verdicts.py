@@ -14,21 +14,24 @@ numbers, applied in this order to the numbers as the table prints them (2 decima
      null at level :data:`ALPHA` for the whole table: its one-sided p, Holm-adjusted over the
      table's claims (:func:`holm_adjusted`), is below ALPHA; a gain, however small (the reason
      says when it is smaller than δ);
-  2. **not supported** when the interval's upper end lies below δ (and, by 1, the interval
-     does not lie above 0): the runs exclude a gain as large as the noise of one redrawn decoder;
+  2. **not supported** when rule 1 did not apply and the interval's upper end lies below δ:
+     the runs exclude a gain as large as the noise of one redrawn decoder;
   3. **cannot tell at this n** otherwise: the interval holds 0 and reaches δ.
 
 - against ``versus``: supported when the paired difference's interval lies above 0, not supported
   when its upper end is at or below 0, cannot tell otherwise;
-- the claim: supported when both parts are, not supported when either is not, else cannot tell
-  (a claim must pass both, so the second part needs no correction of its own);
+- the claim: supported when both parts are, not supported when either is not, else cannot tell;
   on fewer than :data:`MIN_SEEDS` seeds (in either part) always "cannot tell at this n": a
   percentile interval over 3 seeds is about their range, not a confidence interval.
 
 The table settles several claims at once; without Holm's correction one of 6-10 claims would
 pass rule 1 by chance far more often than 1 time in 20 when none holds. The family is every claim
-of the table, those without runs yet counted with p = 1, so that a verdict does not move as other
-rows fill in, except through their own p.
+the table lists, fixed by the marker (and the study's claims, which join together once the study
+has ended), so that rows without runs do not make the correction stricter: they count as p = 1,
+as does a claim whose runs share no seed with the null. Other rows' p still move a claim's Holm
+p as they fill in, as Holm's step-down does. This table-wide control covers the null part, the
+comparison the seed's claims turn on; the part against ``versus`` is each claim's own 95%
+interval, uncorrected (against TD3 every DynE decoder's margin is many times its interval).
 
 δ is a choice, stated with every table, and an estimate from the null's draws: with few draws
 it moves between refreshes of the table, and so can a verdict that rests on it (rule 2). Percentile
@@ -271,6 +274,7 @@ def verdict_table(
         if versus
         else ""
     )
+    holm_scope = f"; it covers the null part, not the part against {versus}" if versus else ""
     versus_rule = (
         f" Against {versus} the paired interval must lie above 0 for support; an upper end at "
         "or below 0 makes the claim not supported."
@@ -284,7 +288,8 @@ def verdict_table(
         f"mean over seeds of the score minus its seed's null mean, {CONFIDENCE:.0%} "
         f"percentile-bootstrap interval over seeds and null draws ({reps} resamples); p above: "
         f"the exact rank test's one-sided p; Holm p: that p after Holm's step-down adjustment "
-        f"over the table's {len(claims)} claims (claims without runs count as p = 1){against}. "
+        f"over the table's {len(claims)} claims (claims without runs on the null's seeds "
+        f"count as p = 1{holm_scope}){against}. "
         f"Verdict (dyne_torchrl.verdicts), in this order on the printed numbers: supported when "
         f"the interval lies above 0 and Holm p < {ALPHA:g}; not supported when its upper end "
         f"lies below δ, one run's decoder noise (the runs exclude a gain that large); "

@@ -88,8 +88,10 @@ def test_a_killed_builders_leftover_is_removed_by_the_next_build_or_load(tmp_pat
     # at the next load: no build of that key will ever run again to see it.
     late = cache / f".{path.name}.{'1' * 32}.tmp"
     late.mkdir()
+    progress = cache / f".{path.name}.progress.pt.tmp"  # another writer's temporary file
+    progress.write_text("")
     assert build_or_load(cache, "thing", {"x": 1}, _build, _load) == (42, {"note": "built"})
-    assert not late.exists() and other.exists()
+    assert not late.exists() and other.exists() and progress.exists()
 
 
 def test_mismatched_incomplete_or_corrupt_artifacts_raise(tmp_path):

@@ -157,9 +157,10 @@ class FakeMultirun:
         return self.returncode
 
 
-def test_runs_the_multiruns_then_plots(tmp_path, capsys):
+def test_runs_the_multiruns_then_plots(tmp_path, capsys, monkeypatch):
     # The fake is handed to main() only: nothing shared (subprocess itself, which matplotlib's
     # first import uses to build its font cache) is patched.
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)  # the script must set it itself
     module, calls = _reproduce(), []
     module.main(
         ["--figure", "5", "--seeds", "2", "--launcher", "joblib", "--out", str(tmp_path)],
