@@ -203,7 +203,7 @@ def make_logger(cfg: DictConfig, run_dir: Path, experiment: str, job_type: str =
     from torchrl.record.loggers.wandb import WandbLogger
 
     os.environ.setdefault("WANDB_SILENT", "true")
-    group = run_group(cfg)
+    group, agent = run_group(cfg), OmegaConf.select(cfg, "agent.name")  # no agent: an embedding
     return WandbLogger(
         experiment,
         offline=cfg.logger.mode != "online",
@@ -212,7 +212,7 @@ def make_logger(cfg: DictConfig, run_dir: Path, experiment: str, job_type: str =
         config=OmegaConf.to_container(cfg, resolve=True),
         group=group,
         job_type=job_type,
-        tags=[cfg.env.name, cfg.obs.name, cfg.agent.name, f"iso-{cfg.iso.kind or 'none'}"],
+        tags=[cfg.env.name, cfg.obs.name, agent or "embedding", f"iso-{cfg.iso.kind or 'none'}"],
     )
 
 

@@ -106,6 +106,46 @@ def test_cuda_without_cuda_is_refused(device):
 
 
 @pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        (
+            ["obs=pixels", "agent=pixel_td3", "agent.update=lean"],
+            "agent.update=lean with agent=pixel_td3: the lean update takes MLP actors and critics "
+            "only",
+        ),
+        (
+            ["agent.update=torchrl", "agent.compile=true"],
+            "agent.compile=true with agent.update=torchrl: these flags apply to the lean update",
+        ),
+        (  # pixel_td3's auto update is TorchRL's
+            ["obs=pixels", "agent=pixel_td3", "agent.compile=true"],
+            "agent.compile=true with agent=pixel_td3: these flags apply to the lean update only",
+        ),
+        (
+            ["agent.cudagraphs=true", "device=cpu"],
+            "agent.cudagraphs=true needs a CUDA device and device=cpu is not one",
+        ),
+        (
+            ["env=hopper", "video=true"],
+            "video=true with env=hopper: the final video renders the dm_control tasks only",
+        ),
+    ],
+)
+def test_settings_that_would_fail_after_the_embedding_are_refused(overrides, message):
+    with pytest.raises(ConfigError) as error:
+        check_config(_compose(*overrides))
+    assert message in str(error.value)
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="this torch has CUDA")
+def test_cuda_graphs_on_a_machine_without_cuda_are_refused():
+    with pytest.raises(ConfigError, match="device=auto resolves to cpu here"):
+        check_config(_compose("agent.cudagraphs=true"))
+    check_config(_compose("agent.compile=true"))  # the lean update compiles anywhere
+    check_config(_compose("env=reacher_turn", "video=true"))
+
+
+@pytest.mark.parametrize(
     ("overrides", "ignored"),
     [
         (["agent=td3", "iso.decoder_coeff=0.5"], ["iso.decoder_coeff"]),

@@ -43,6 +43,9 @@ def iso(kind, target="decoder", nu_d=1e-4, nu_e=1e-3, **settings):
     [
         (config("td3"), "TD3"),
         (config("pixel_td3"), "TD3"),  # raw actions from pixels: obs tells it apart
+        (config("pixel_td3", **{"obs.name": "pixels"}), "TD3"),
+        # TD3 on the frozen state encoder's features: not pixel_td3, another directory.
+        (config("td3", **{"obs.name": "pixels"}), "S-DynE-TD3"),
         (config("td3", **{"iso.kind": "iso", "iso.target": "both"}), "TD3"),  # iso ignored
         (config(), "DynE-TD3"),
         (iso("iso"), "iso-TD3"),
@@ -144,5 +147,15 @@ def test_the_run_directory_wandb_group_and_tables_share_the_name():
     null = _compose("embedding.decoder_seed=2", "seed=1")
     assert null.hydra.run.dir == "outputs/reacher_vertical/state/DynE-TD3_null/seed1_dseed2"
     assert run_path(_compose("agent=td3", "embedding.decoder_seed=2")) == "TD3/seed0"
+    pixels = {agent: _compose("obs=pixels", f"agent={agent}").hydra.run.dir
+              for agent in ("td3", "pixel_td3")}  # fmt: skip
+    assert pixels == {
+        "td3": "outputs/reacher_vertical/pixels/S-DynE-TD3/seed0",
+        "pixel_td3": "outputs/reacher_vertical/pixels/TD3/seed0",
+    }
+    # An embedding job has no agent: its group names the DynE-TD3 variant that acts through it.
+    with initialize_config_dir(str(ROOT / "conf"), version_base=None):
+        embedding = compose("train_embedding", overrides=["iso=iso", "iso.decoder_coeff=0.01"])
+    assert run_group(embedding) == "reacher_vertical/state/embedding/iso-TD3 (ν_d=0.01)"
     halfcheetah = _compose("env=halfcheetah", "agent=td3", "env/td3=paper_2018")
     assert halfcheetah.hydra.run.dir == "outputs/halfcheetah/state/TD3_TD3-2018-settings/seed0"

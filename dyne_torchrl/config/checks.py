@@ -199,6 +199,17 @@ def _cross_group_problems(cfg: DictConfig, refused: set[str]) -> list[str]:
         value, bound = setting(key), setting(limit)
         if None not in (value, bound) and value > bound:
             problems.append(f"{key}={value} must be <= {limit}={bound}: {why}")
+    problems += update_problems(
+        agent, *(setting(f"agent.{key}") for key in ("update", "compile", "cudagraphs")),
+        setting("device"),
+    )  # fmt: skip
+    env = setting("env.name")
+    if setting("video") is True and env is not None and env not in PIXEL_TASKS:
+        problems.append(
+            f"video=true with env={env}: the final video renders the dm_control tasks only "
+            f"({', '.join(PIXEL_TASKS)}); gymnasium's MuJoCo tasks have no renderer here: "
+            "drop video=true"
+        )
     box, quantile = setting("agent.latent_box"), setting("agent.latent_quantile")
     problems += latent_box_problems(box, quantile, agent)
     image_size = setting("obs.image_size")
@@ -215,6 +226,50 @@ def _cross_group_problems(cfg: DictConfig, refused: set[str]) -> list[str]:
     for key in ("cache_dir", "out"):
         problems += directory_setting_problems(cfg, key)
     return problems
+
+
+def update_problems(
+    agent: str | None,
+    update: str | None,
+    compile_: bool | None,
+    cudagraphs: bool | None,
+    device: str | None,
+) -> list[str]:
+    """What keeps ``agent.update``, ``agent.compile`` and ``agent.cudagraphs`` from going with
+    the agent and the device (None: a setting refused on its own, or absent): the rules that
+    :func:`dyne_torchrl.agents.td3.make_update_step` would otherwise meet only after the
+    embedding has trained. The lean update takes MLP agents alone (``pixel_td3``'s conv encoders
+    take TorchRL's, which its ``auto`` falls back to); compile and CUDA graphs apply to the lean
+    update only; CUDA graphs need a CUDA device."""
+    problems = []
+    if agent == "pixel_td3" and update == "lean":
+        problems.append(
+            "agent.update=lean with agent=pixel_td3: the lean update takes MLP actors and "
+            "critics only, not its conv encoders: use agent.update=torchrl (its default) or auto"
+        )
+    on = [f"agent.{name}=true" for name, flag in [("compile", compile_), ("cudagraphs", cudagraphs)]
+          if flag]  # fmt: skip
+    if on and (update == "torchrl" or (agent == "pixel_td3" and update != "lean")):
+        path = "agent=pixel_td3" if agent == "pixel_td3" else "agent.update=torchrl"
+        problems.append(
+            f"{' and '.join(on)} with {path}: these flags apply to the lean update only "
+            "(agent.update=lean or auto, MLP agents): set them to false"
+        )
+    if cudagraphs and device is not None and not _is_cuda(device):
+        where = "resolves to cpu here" if device == "auto" else "is not one"
+        problems.append(
+            f"agent.cudagraphs=true needs a CUDA device and device={device} {where}: set "
+            "agent.cudagraphs=false, or run with device=cuda on a GPU machine"
+        )
+    return problems
+
+
+def _is_cuda(device: str) -> bool:
+    if device == "auto":
+        import torch
+
+        return torch.cuda.is_available()
+    return device.split(":")[0] == "cuda"
 
 
 def latent_box_problems(box: str | None, quantile: float | None, agent: str | None) -> list[str]:

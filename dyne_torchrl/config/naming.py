@@ -49,8 +49,12 @@ NULL_NOTE = "null"
 REDRAWN_NOTE = "redrawn decoder"
 
 #: Every variant name without notes, in the order of legends and tables (and of their colors).
+#: TD3 from pixels through the pixel embedding's frozen state encoder (DynE paper's S-DynE-TD3).
+STATE_ENCODER_TD3 = "S-DynE-TD3"
+
 VARIANTS = (
     "TD3",
+    STATE_ENCODER_TD3,
     "DynE-TD3",
     "DynE-SAC",
     *(
@@ -94,7 +98,7 @@ def variant_name(cfg: DictConfig | Mapping[str, Any]) -> str:
     agent, iso_kind, target = get("agent.name"), get("iso.kind"), get("iso.target", "decoder")
     embedded = agent not in RAW_ACTION_AGENTS
     iso_kind = iso_kind if embedded else None
-    name = _base_name(agent, iso_kind, target)
+    name = _base_name(agent, iso_kind, target, get("obs.name"))
     notes = []
     if iso_kind is not None:
         weights = {"decoder": get("iso.decoder_coeff"), "encoder": get("iso.encoder_coeff")}
@@ -155,7 +159,11 @@ def null_variant(variant: str) -> str:
     return with_notes(variant, [NULL_NOTE])
 
 
-def _base_name(agent: str | None, iso_kind: str | None, iso_target: str) -> str:
+def _base_name(agent: str | None, iso_kind: str | None, iso_target: str, obs: str | None) -> str:
+    if agent == "td3" and obs == "pixels":
+        # Raw actions on the frozen SA-DynE state encoder's features: not pixel_td3's TD3 on
+        # its own conv encoders, which would otherwise share its name and run directory.
+        return STATE_ENCODER_TD3
     if agent in RAW_ACTION_AGENTS:
         return "TD3"  # raw actions, from states or through pixel_td3's conv encoder (obs says)
     algorithm = {"dyne_td3": "TD3", "dyne_sac": "SAC"}.get(agent)
@@ -174,7 +182,13 @@ def _base_name(agent: str | None, iso_kind: str | None, iso_target: str) -> str:
 
 
 def run_group(cfg: DictConfig) -> str:
-    """The wandb group of a run, the same for all its seeds: ``env/obs/variant name``."""
+    """The wandb group of a run, the same for all its seeds: ``env/obs/variant name``; for an
+    embedding job (``train_embedding.py``, no agent), ``env/obs/embedding/<name>`` with the name
+    of the DynE-TD3 variant that acts through that embedding (its iso settings in it)."""
+    if OmegaConf.select(cfg, "agent.name") is None:
+        settings = OmegaConf.to_container(cfg, resolve=False)
+        acting = variant_name({**settings, "agent": {"name": "dyne_td3"}})
+        return f"{cfg.env.name}/{cfg.obs.name}/embedding/{acting}"
     return f"{cfg.env.name}/{cfg.obs.name}/{variant_name(cfg)}"
 
 

@@ -18,6 +18,9 @@ from dyne_torchrl.embedding.config import PixelEmbeddingSettings, StateEmbedding
 from dyne_torchrl.embedding.pixels import TrainedPixelEmbedding, train_or_load_pixel_embedding
 from dyne_torchrl.embedding.state import TrainedEmbedding, train_or_load_embedding
 
+#: What an override may set: the groups and keys that determine an embedding.
+SETTINGS = ("env", "obs", "iso", "embedding", "seed")
+
 #: The project's Hydra configs (the source tree's ``conf/``).
 CONF = Path(__file__).resolve().parents[2] / "conf"
 
@@ -50,6 +53,18 @@ def load_embedding(
             f"load_embedding reads the project's configs in {CONF}, which this installation "
             'lacks: install dyne-torchrl from its source tree (pip install -e ".[dev]").'
         )
+    for override in overrides:
+        key = override.split("=", 1)[0].lstrip("+~")
+        if key not in SETTINGS and key.split(".", 1)[0] not in SETTINGS:
+            raise ValueError(
+                f"load_embedding({override!r}): only the embedding's settings are overrides "
+                f"({', '.join(SETTINGS)}); "
+                + (
+                    "pass the cache as the keyword argument cache_dir=..."
+                    if key == "cache_dir"
+                    else f"{key} does not change an embedding: drop it"
+                )
+            )
     if cache_dir is None:
         cache_dir = os.environ.get("DYNE_CACHE", ".dyne_cache")
     with initialize_config_dir(str(CONF), version_base=None):

@@ -28,3 +28,12 @@ def test_the_embedding_of_a_runs_overrides_is_the_scripts_one(tmp_path, monkeypa
     assert elsewhere.decoder_dir.parent == tmp_path / "other"
     with pytest.raises(ConfigCompositionException, match=r"embedding\.typo"):
         load_embedding("embedding.typo=1")
+    # A cache named as an override would be ignored: refused, pointing at the keyword.
+    with pytest.raises(ValueError, match=r"keyword argument cache_dir=\.\.\."):
+        load_embedding(f"cache_dir={tmp_path / 'ignored'}")
+    with pytest.raises(ValueError, match="total_steps does not change an embedding"):
+        load_embedding("total_steps=10")
+    # A bad value is refused, named, before anything trains.
+    with pytest.raises(ValueError, match=r"iso.decoder_coeff=-1.0 must be a finite number >= 0"):
+        load_embedding("iso=iso", "iso.decoder_coeff=-1", cache_dir=tmp_path / "none")
+    assert not (tmp_path / "none").exists()

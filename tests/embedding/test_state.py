@@ -1,4 +1,5 @@
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -244,13 +245,19 @@ def test_hydra_script_smoke(tmp_path):
         f"hydra.run.dir={tmp_path / 'run'}",
     ]
     script = REPO / "sota_scripts" / "train_embedding.py"
-    for _ in range(2):
+    # The second run reuses the first's embedding and logs to wandb (offline): an embedding job
+    # has no agent, and its wandb group names the variant that acts through the embedding.
+    env = {**os.environ, "WANDB_MODE": "offline"}
+    for logger in ([], ["logger=wandb"]):
         result = subprocess.run(
-            [sys.executable, str(script), *overrides], capture_output=True, text=True, cwd=REPO
-        )
+            [sys.executable, str(script), *overrides, *logger],
+            capture_output=True, text=True, cwd=REPO, env=env,
+        )  # fmt: skip
         assert result.returncode == 0, result.stderr[-3000:]
     assert "Reusing decoder" in result.stderr + result.stdout
     assert len(list(tmp_path.glob("decoder-*/decoder.pt"))) == 1
+    (record,) = (tmp_path / "run" / "wandb").glob("offline-run-*/*.wandb")
+    assert b"reacher_vertical/state/embedding/DynE-TD3" in record.read_bytes()
 
 
 def test_window_batches_follow_torchrls_sampler_without_replacement():
