@@ -48,10 +48,10 @@ NULL_NOTE = "null"
 #: The note of a regularized variant whose decoder is redrawn: another draw of it, not a null.
 REDRAWN_NOTE = "redrawn decoder"
 
-#: Every variant name without notes, in the order of legends and tables (and of their colors).
 #: TD3 from pixels through the pixel embedding's frozen state encoder (DynE paper's S-DynE-TD3).
 STATE_ENCODER_TD3 = "S-DynE-TD3"
 
+#: Every variant name without notes, in the order of legends and tables (and of their colors).
 VARIANTS = (
     "TD3",
     STATE_ENCODER_TD3,
