@@ -55,7 +55,7 @@ def load_embedding(
         )
     for override in overrides:
         key = override.split("=", 1)[0].lstrip("+~")
-        if key not in SETTINGS and key.split(".", 1)[0] not in SETTINGS:
+        if key.split(".", 1)[0] not in SETTINGS:
             raise ValueError(
                 f"load_embedding({override!r}): only the embedding's settings are overrides "
                 f"({', '.join(SETTINGS)}); "
