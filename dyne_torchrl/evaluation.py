@@ -15,6 +15,15 @@ run (any variant, seed or script) is evaluated on the same episodes at a step, s
 are paired."""
 
 
+def learning_score(steps, returns, learning_starts: int = 0) -> float:
+    """A run's score (issue 26): the mean of ``returns`` over its evaluations at ``steps`` after
+    ``learning_starts``, the raw step after which the agent updates (the evaluation at step 0 is
+    the untrained actor through the run's decoder: no learning); NaN if there is none. The one
+    definition that the training loop's objective and the results tables both use."""
+    keep = np.asarray(steps) > learning_starts
+    return float(np.asarray(returns)[keep].mean()) if keep.any() else float("nan")
+
+
 @torch.no_grad()
 def evaluate(policy, env, max_steps: int) -> float:
     """Mean return of the first deterministic episode of each of ``env``'s batched copies (an

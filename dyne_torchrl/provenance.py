@@ -3,7 +3,7 @@
 A run records it in its checkpoints (``dyne_torchrl.checkpoint``'s manifest, ``code``: the step
 from which each revision ran), so that a resume under other code is refused like a resume with
 other settings (``dyne_torchrl.run_loop.check_resume``), and the curves files name the commit
-each run came from instead of taking a caller's word for it (``dyne_torchrl.runs``).
+each run came from instead of taking a caller's word for it (``dyne_torchrl.results.runs``).
 
 The revision is the checkout's ``HEAD`` when the package lives at the top of a git work tree (an
 editable install, ``pip install -e .``, or a frozen ``git worktree`` of a commit). When the code

@@ -36,7 +36,7 @@ import torch
 from omegaconf import DictConfig, ListConfig, OmegaConf
 from tensordict import TensorDictBase
 
-from dyne_torchrl import checkpoint, provenance
+from dyne_torchrl import checkpoint, evaluation, provenance
 from dyne_torchrl.cache import ArtifactError
 from dyne_torchrl.config import ConfigError
 from dyne_torchrl.config.schema import AgentSchema
@@ -325,11 +325,8 @@ class CheckpointedRun:
         return value
 
     def score(self) -> float:
-        """The run's score: its mean evaluation return over the evaluations after learning
-        began (steps past ``agent.init_random_steps``; step 0, the untrained policy through
-        the run's decoder, is no learning), as ``dyne_torchrl.scores.run_score``; NaN
-        before the first of them."""
-        learning = [
-            value for step, value in self.history if step > self.cfg.agent.init_random_steps
-        ]
-        return sum(learning) / len(learning) if learning else float("nan")
+        """The run's score, :func:`dyne_torchrl.evaluation.learning_score` of its history after
+        ``agent.init_random_steps`` (the objective a sweeper maximizes); NaN before the first
+        evaluation after learning began."""
+        steps, returns = zip(*self.history, strict=True) if self.history else ((), ())
+        return evaluation.learning_score(steps, returns, self.cfg.agent.init_random_steps)

@@ -15,19 +15,19 @@ STEP on (the score of a late window, e.g. ``--since 250001 --until 300000``). Wr
 ``<name>.md`` (the table at ``--steps``, then rliable's IQM, mean and P(X > ``--baseline``) of
 each variant's score, its mean return after learning begins, with the step-0 return apart, and the
 effects against the baseline's null where there are null draws; see
-:mod:`dyne_torchrl.aggregates` and :mod:`dyne_torchrl.decoder_null`) and ``<name>-profiles.png``
-(performance profiles) into ``--out`` (default: the first sweep directory), and prints the table.
-``--include-step0`` scores every evaluation, step 0 included, as the tables before issue 26;
-``--interaction`` puts the embedding's random steps on the x-axis (DynE curves start at 400k,
-TD3's at 0).
+:mod:`dyne_torchrl.results.aggregates` and :mod:`dyne_torchrl.results.decoder_null`) and
+``<name>-profiles.png`` (performance profiles) into ``--out`` (default: the first sweep directory),
+and prints the table. ``--include-step0`` scores every evaluation, step 0 included, as the tables
+before issue 26; ``--interaction`` puts the embedding's random steps on the x-axis (DynE curves
+start at 400k, TD3's at 0).
 ``--anchors FILE`` (repeatable) draws and tabulates published curves beside the runs of their
 task, e.g. ``docs/anchors/td3_fujimoto2018.csv`` (TD3's own HalfCheetah and Hopper curves; the
-format: :mod:`dyne_torchrl.anchors`). ``--export FILE`` also writes the runs' curves to a curves
-file (one row per run and evaluation step), the source of the tables in ``docs/``
+format: :mod:`dyne_torchrl.results.anchors`). ``--export FILE`` also writes the runs' curves to a
+curves file (one row per run and evaluation step), the source of the tables in ``docs/``
 (``sota_scripts/tables.py``), with the code revision each run's checkpoint records
 (``--revision`` names the runs that record none, or is the short name of what they record).
 ``--geometry FILE`` writes the geometry of the decoder each DynE run used (from the
-artifact its log names: :mod:`dyne_torchrl.run_geometry`). ``--finished`` leaves out (and
+artifact its log names: :mod:`dyne_torchrl.results.run_geometry`). ``--finished`` leaves out (and
 names) the runs short of their ``total_steps``, so that a sweep in progress exports and plots
 its finished runs only.
 """
@@ -37,12 +37,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from dyne_torchrl.anchors import AnchorError, read_anchors
-from dyne_torchrl.curve_table import DEFAULT_STEPS
-from dyne_torchrl.report import summarize_runs
-from dyne_torchrl.run_geometry import write_geometry
-from dyne_torchrl.runs import load_runs, write_curves
-from dyne_torchrl.variants import ResultsError
+from dyne_torchrl.results.anchors import AnchorError, read_anchors
+from dyne_torchrl.results.curve_table import DEFAULT_STEPS
+from dyne_torchrl.results.report import summarize_runs
+from dyne_torchrl.results.run_geometry import write_geometry
+from dyne_torchrl.results.runs import load_runs, write_curves
+from dyne_torchrl.results.variants import ResultsError
 
 
 def step(text: str) -> int:

@@ -12,7 +12,7 @@ steps and ReacherTurn for 1e6, from states (SPEC §5); ``quick`` is 3 seeds of R
 
 ``--null-draws N`` adds the decoder-noise null every DynE comparison is measured against (issue
 26): DynE-TD3 at ν = 0 with its decoder alone redrawn by ``embedding.decoder_seed=1..N`` on every
-seed, tabulated as effects against that null (``dyne_torchrl.decoder_null.null_table``).
+seed, tabulated as effects against that null (``dyne_torchrl.results.decoder_null.null_table``).
 
 The commands (printed by ``--dry-run``, a shell script that does the same) run from the
 repository root; TD3 ignores the iso group, so it has its own multirun rather than one run per iso
@@ -32,8 +32,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
 
-from dyne_torchrl.curve_table import DEFAULT_STEPS
-from dyne_torchrl.report import summarize
+from dyne_torchrl.results.curve_table import DEFAULT_STEPS
+from dyne_torchrl.results.report import summarize
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = "sota_scripts/dyne_td3.py"

@@ -3,18 +3,18 @@
     python sota_scripts/study.py multirun/nu_study --out docs/study/nu_study
     python sota_scripts/study.py SWEEP_DIR --out docs/study/nu_study --revision aa6f8c3
 
-Reads every trial under SWEEP_DIR (the study's ``hydra.sweep.dir``; ``dyne_torchrl.study``), its
-settings and its score as the study computed it (the mean evaluation return after learning
-begins), unfinished trials listed with their status; writes ``<out>.csv`` (one row per trial)
-and ``<out>.png`` (score by trial with the running best, and against ν_d and ν_e) and prints the
-top trials by score as a markdown table, then the best configuration overall and the best of each
-kind as overrides for ``dyne_td3.py``. The CSV names each trial's code revision as its
-checkpoint records it; ``--revision`` names trials that record none (or is its short name).
-``--jobs FILE --runs-dir DIR`` also writes the reruns of the best of each kind (the best overall
-among them; none for ``iso=none``, DynE-TD3 itself) on the reported seeds as a job file for
-``docs/experiments/lanes.sh``, one run a line in
-``DIR/tuned_<kind>/seed<s>``, with ``--job-args`` (the sweep's budget) after the trial's
-settings. Bad input exits with status 2.
+Reads every trial under SWEEP_DIR (the study's ``hydra.sweep.dir``;
+``dyne_torchrl.results.study``), its settings and its score as the study computed it (the mean
+evaluation return after learning begins), unfinished trials listed with their status; writes
+``<out>.csv`` (one row per trial) and ``<out>.png`` (score by trial with the running best, and
+against ν_d and ν_e) and prints the top trials by score as a markdown table, then the best
+configuration overall and the best of each kind as overrides for ``dyne_td3.py``. The CSV names
+each trial's code revision as its checkpoint records it; ``--revision`` names trials that record
+none (or is its short name). ``--jobs FILE --runs-dir DIR`` also writes the reruns of the best of
+each kind (the best overall among them; none for ``iso=none``, DynE-TD3 itself) on the reported
+seeds as a job file for ``docs/experiments/lanes.sh``, one run a line in
+``DIR/tuned_<kind>/seed<s>``, with ``--job-args`` (the sweep's budget) after the trial's settings.
+Bad input exits with status 2.
 
     python sota_scripts/study.py $RUNS/null26/study --out docs/study/nu_study --revision f8fa383 \
         --jobs $RUNS/null26/tuned.jobs --runs-dir $RUNS/null26
@@ -26,15 +26,15 @@ import argparse
 import sys
 from pathlib import Path
 
-from dyne_torchrl.study import (
+from dyne_torchrl.results.study import (
     best_by_kind,
     best_trial,
     markdown_table,
     read_study,
     write_study_csv,
 )
-from dyne_torchrl.study_plot import plot_study
-from dyne_torchrl.variants import ResultsError
+from dyne_torchrl.results.study_plot import plot_study
+from dyne_torchrl.results.variants import ResultsError
 
 #: The seeds of the reported runs (issue 26: 10 seeds, none a trial used): a configuration tuned
 #: on the tuning seed is rerun on these, beside DynE-TD3 and its null draws on the same seeds.

@@ -6,7 +6,7 @@
 
 A table is marked ``<!-- table:NAME kind=... source=... -->`` ... ``<!-- /table:NAME -->`` and
 computed from the committed curves files it names (written by ``plot.py --export``); the kinds
-and their options: :mod:`dyne_torchrl.report`. For example, after
+and their options: :mod:`dyne_torchrl.results.report`. For example, after
 
     python sota_scripts/plot.py /work/runs/null26 --export docs/curves/vertical_50k.csv \\
         --revision aa6f8c3
@@ -24,9 +24,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from dyne_torchrl.anchors import AnchorError
-from dyne_torchrl.report import update_tables
-from dyne_torchrl.variants import ResultsError
+from dyne_torchrl.results.anchors import AnchorError
+from dyne_torchrl.results.report import update_tables
+from dyne_torchrl.results.variants import ResultsError
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 

@@ -27,26 +27,7 @@ LAYERS = [
     },  # the typed settings; the loop's pieces and checkpoints
     {"agents"},  # one module per agent kind: its builder, runtime object and update
     {"builders"},  # the assembly the agents share (embedding, envs, collector, logger)
-    # documents from finished runs: published curves, variant names, runs and curves files,
-    # learning curves and their table, scores, rliable aggregates, the decoder-noise null, the
-    # verdicts on the seed's claims, the ν sweep's table, the runs' decoder geometry, report
-    {
-        "anchors",
-        "variants",
-        "runs",
-        "curves",
-        "curve_table",
-        "scores",
-        "aggregates",
-        "decoder_null",
-        "null_plot",
-        "verdicts",
-        "sweep_table",
-        "run_geometry",
-        "report",
-        "study",
-        "study_plot",
-    },
+    {"results"},  # documents from finished runs: tables, statistics, verdicts, plots
     {"__init__"},
 ]
 LAYER = {part: index for index, parts in enumerate(LAYERS) for part in parts}

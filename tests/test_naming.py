@@ -15,7 +15,7 @@ from dyne_torchrl.config.naming import (
     run_path,
     variant_name,
 )
-from dyne_torchrl.variants import variant_sort_key
+from dyne_torchrl.results.variants import variant_sort_key
 from tests.test_config import ROOT
 
 

@@ -1,6 +1,6 @@
 """The code revision a run records (``dyne_torchrl.provenance``) and what reads it back: a git
 work tree's commit, dirty or not; a run directory's record in its curves file; a caller's name
-for the revision checked against the record (``dyne_torchrl.runs``)."""
+for the revision checked against the record (``dyne_torchrl.results.runs``)."""
 
 import json
 import os
@@ -13,8 +13,8 @@ from test_results import write_run
 
 from dyne_torchrl.checkpoint import file_sha256
 from dyne_torchrl.provenance import DIRTY, _revision, is_commit, same_code
-from dyne_torchrl.runs import find_runs, names_revision, read_curves, write_curves
-from dyne_torchrl.variants import ResultsError
+from dyne_torchrl.results.runs import find_runs, names_revision, read_curves, write_curves
+from dyne_torchrl.results.variants import ResultsError
 
 needs_git = pytest.mark.skipif(shutil.which("git") is None, reason="git is not installed")
 

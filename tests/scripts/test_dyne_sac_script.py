@@ -16,7 +16,7 @@ from dyne_torchrl.builders import make_latent_env
 from dyne_torchrl.checkpoint import read_eval_log
 from dyne_torchrl.config import ConfigError
 from dyne_torchrl.modules.action_embedding import ActionDecoder
-from dyne_torchrl.runs import read_run
+from dyne_torchrl.results.runs import read_run
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = [

@@ -14,7 +14,7 @@ from test_dyne_td3_script import TINY_AGENT, TINY_EMBEDDING
 from test_study import study_script
 
 from dyne_torchrl.checkpoint import read_eval_log
-from dyne_torchrl.study import read_study
+from dyne_torchrl.results.study import read_study
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -14,7 +14,7 @@ from test_dyne_td3_script import TINY_AGENT, TINY_EMBEDDING
 from test_results import write_run
 
 from dyne_torchrl.checkpoint import read_eval_log
-from dyne_torchrl.runs import find_runs
+from dyne_torchrl.results.runs import find_runs
 
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "sota_scripts" / "dyne_td3.py"

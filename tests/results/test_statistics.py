@@ -1,26 +1,26 @@
-"""Run scores and rliable's aggregates of them (``dyne_torchrl.scores``,
-``dyne_torchrl.aggregates``) against hand-computed cases, and the variant names that keep runs at
-other weights apart."""
+"""Run scores and rliable's aggregates of them (``dyne_torchrl.results.scores``,
+``dyne_torchrl.results.aggregates``) against hand-computed cases, and the variant names that keep
+runs at other weights apart."""
 
 import numpy as np
 import pytest
 from test_results import write_run
 
-from dyne_torchrl.aggregates import (
+from dyne_torchrl.evaluation import learning_score
+from dyne_torchrl.results.aggregates import (
     interval_estimates,
     paired_difference,
     probability_of_improvement,
     statistics_table,
 )
-from dyne_torchrl.runs import find_runs, truncated
-from dyne_torchrl.scores import (
+from dyne_torchrl.results.runs import find_runs, truncated
+from dyne_torchrl.results.scores import (
     final_return,
-    learning_score,
     run_score,
     scores_by_variant,
     step0_return,
 )
-from dyne_torchrl.variants import ResultsError
+from dyne_torchrl.results.variants import ResultsError
 
 REPS = 300
 

@@ -31,12 +31,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dyne_torchrl.aggregates import CONFIDENCE, REPS
 from dyne_torchrl.config.naming import null_variant
-from dyne_torchrl.curve_table import count_span, few_seeds_caveat
-from dyne_torchrl.runs import Run, published_variants
-from dyne_torchrl.scores import complete_runs, run_score, score_description, scores_by_variant
-from dyne_torchrl.variants import env_title
+from dyne_torchrl.results.aggregates import CONFIDENCE, REPS
+from dyne_torchrl.results.curve_table import count_span, few_seeds_caveat
+from dyne_torchrl.results.runs import Run, published_variants
+from dyne_torchrl.results.scores import (
+    complete_runs,
+    run_score,
+    score_description,
+    scores_by_variant,
+)
+from dyne_torchrl.results.variants import env_title
 
 #: ``{seed: {decoder seed (None: the baseline's own decoder): score}}``.
 Null = dict[int, dict[int | None, float]]

@@ -106,8 +106,8 @@ def read_seed_curves(
     path: str | os.PathLike,
 ) -> dict[tuple[str, str, int], tuple[np.ndarray, np.ndarray]]:
     """A per-seed anchor file as ``{(env, label, seed): (steps, returns)}``, steps sorted: the
-    published runs, which :func:`dyne_torchrl.runs.load_runs` tabulates beside ours so that a
-    baseline can be tested against its anchor run by run, not only against a mean ± std."""
+    published runs, which :func:`dyne_torchrl.results.runs.load_runs` tabulates beside ours so that
+    a baseline can be tested against its anchor run by run, not only against a mean ± std."""
     path = Path(path)
     points: dict[tuple[str, str, int], list[tuple[int, float]]] = defaultdict(list)
     try:

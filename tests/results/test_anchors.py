@@ -1,4 +1,4 @@
-"""Published curves beside ours (``dyne_torchrl.anchors``, ``plot.py --anchors``)."""
+"""Published curves beside ours (``dyne_torchrl.results.anchors``, ``plot.py --anchors``)."""
 
 import re
 from pathlib import Path
@@ -6,17 +6,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dyne_torchrl.anchors import (
+from dyne_torchrl.results.anchors import (
     PUBLISHED,
     AnchorError,
     anchors_for,
     read_anchors,
     read_seed_curves,
 )
-from dyne_torchrl.report import marked_table
-from dyne_torchrl.runs import load_runs
+from dyne_torchrl.results.report import marked_table
+from dyne_torchrl.results.runs import load_runs
 
-ANCHORS = Path(__file__).resolve().parents[1] / "docs" / "anchors"
+ANCHORS = Path(__file__).resolve().parents[2] / "docs" / "anchors"
 TD3_PAPER = ANCHORS / "td3_fujimoto2018.csv"
 
 

@@ -1,5 +1,6 @@
-"""The ν study read back (``dyne_torchrl.study``, ``sota_scripts/study.py``) from hand-built trial
-directories: scores, unfinished trials, Optuna's record, the CSV and plot, bad input."""
+"""The ν study read back (``dyne_torchrl.results.study``, ``sota_scripts/study.py``) from
+hand-built trial directories: scores, unfinished trials, Optuna's record, the CSV and plot, bad
+input."""
 
 import csv
 import importlib.util
@@ -13,7 +14,7 @@ from omegaconf import OmegaConf
 
 from dyne_torchrl.checkpoint import write_eval_log
 from dyne_torchrl.config.naming import variant_name
-from dyne_torchrl.study import (
+from dyne_torchrl.results.study import (
     STUDY_COLUMNS,
     Trial,
     read_study,
@@ -21,10 +22,10 @@ from dyne_torchrl.study import (
     study_summary,
     write_study_csv,
 )
-from dyne_torchrl.study_plot import plot_study
-from dyne_torchrl.variants import ResultsError
+from dyne_torchrl.results.study_plot import plot_study
+from dyne_torchrl.results.variants import ResultsError
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def write_trial(

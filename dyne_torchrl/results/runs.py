@@ -2,15 +2,16 @@
 
 A run is a directory holding ``eval.csv`` (columns ``step,return``, see
 :mod:`dyne_torchrl.checkpoint`) and Hydra's ``.hydra/config.yaml``, from which its variant is read
-(:mod:`dyne_torchrl.variants`); a sweep directory is any tree of runs (a Hydra multirun, or
+(:mod:`dyne_torchrl.results.variants`); a sweep directory is any tree of runs (a Hydra multirun, or
 several).
 
 A curves file (:func:`write_curves`, :func:`read_curves`) holds the same runs as a small CSV, one
 row per run and evaluation step (:data:`CURVE_COLUMNS`), with the code revision the runs came from:
-the committed source of the tables in ``docs/`` (:mod:`dyne_torchrl.report`). A run directory's
-revision is the one its checkpoint records (:func:`recorded_revision`); a caller's name for it
-(``plot.py --revision``) is used for runs that record none (made before the record existed) and,
-for the others, only where it names what they record (a short hash): a run's record always wins.
+the committed source of the tables in ``docs/`` (:mod:`dyne_torchrl.results.report`). A run
+directory's revision is the one its checkpoint records (:func:`recorded_revision`); a caller's name
+for it (``plot.py --revision``) is used for runs that record none (made before the record existed)
+and, for the others, only where it names what they record (a short hash): a run's record always
+wins.
 """
 
 from __future__ import annotations
@@ -27,7 +28,6 @@ import yaml
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from dyne_torchrl.anchors import PUBLISHED, AnchorError, is_seed_file, read_seed_curves
 from dyne_torchrl.checkpoint import (
     EVAL_LOG,
     CheckpointError,
@@ -38,7 +38,8 @@ from dyne_torchrl.checkpoint import (
 )
 from dyne_torchrl.config import ConfigError
 from dyne_torchrl.config.naming import variant_name
-from dyne_torchrl.variants import ResultsError, env_order, variant_sort_key
+from dyne_torchrl.results.anchors import PUBLISHED, AnchorError, is_seed_file, read_seed_curves
+from dyne_torchrl.results.variants import ResultsError, env_order, variant_sort_key
 
 #: The columns of a curves file, in order (:func:`write_curves`).
 CURVE_COLUMNS = (
@@ -403,7 +404,7 @@ def _is_seed_file(path: Path) -> bool:
 
 
 def published_runs(path: str | os.PathLike) -> list[Run]:
-    """The runs of a per-seed anchor file (:func:`~dyne_torchrl.anchors.read_seed_curves`),
+    """The runs of a per-seed anchor file (:func:`~dyne_torchrl.results.anchors.read_seed_curves`),
     under the variant of its label and the revision ``published``; an unreadable file is a
     :class:`ResultsError`."""
     try:

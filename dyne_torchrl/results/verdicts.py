@@ -2,13 +2,14 @@
 
 Each claim of the seed that RESULTS.md settles reads "variant X learns faster than DynE-TD3
 (and TD3)" (Fig. 4 and 5). Its verdict is computed, not written: from X's effect against the
-decoder-noise null of its seeds (:mod:`dyne_torchrl.decoder_null`: the effect, its interval, the
-rank test) and, where a second baseline is named (``versus``, e.g. TD3), X's paired difference
-to it over the shared seeds. The rule, in one place so that a verdict's words follow from its
-numbers, applied in this order to the numbers as the table prints them (2 decimals):
+decoder-noise null of its seeds (:mod:`dyne_torchrl.results.decoder_null`: the effect, its
+interval, the rank test) and, where a second baseline is named (``versus``, e.g. TD3), X's paired
+difference to it over the shared seeds. The rule, in one place so that a verdict's words follow
+from its numbers, applied in this order to the numbers as the table prints them (2 decimals):
 
 - against the null, with δ = the SD of one run's score under decoder noise alone
-  (:func:`~dyne_torchrl.decoder_null.decoder_noise_sd`, the null draws' pooled within-seed SD):
+  (:func:`~dyne_torchrl.results.decoder_null.decoder_noise_sd`, the null draws' pooled within-seed
+  SD):
 
   1. **supported** when the effect's interval lies above 0 and the rank test puts X above the
      null at level :data:`ALPHA` for the whole table: its one-sided p, Holm-adjusted over the
@@ -45,10 +46,10 @@ import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from dyne_torchrl.aggregates import CONFIDENCE, REPS, paired_difference
 from dyne_torchrl.config.naming import null_variant
-from dyne_torchrl.curve_table import few_seeds_caveat
-from dyne_torchrl.decoder_null import (
+from dyne_torchrl.results.aggregates import CONFIDENCE, REPS, paired_difference
+from dyne_torchrl.results.curve_table import few_seeds_caveat
+from dyne_torchrl.results.decoder_null import (
     NullComparison,
     compare_with_null,
     decoder_noise_sd,
@@ -56,10 +57,10 @@ from dyne_torchrl.decoder_null import (
     has_redraws,
     null_scores,
 )
-from dyne_torchrl.runs import Run, published_variants
-from dyne_torchrl.scores import run_score, score_description, scores_by_variant
-from dyne_torchrl.study import Trial, best_by_kind, best_trial, tuned_label
-from dyne_torchrl.variants import ResultsError, env_title
+from dyne_torchrl.results.runs import Run, published_variants
+from dyne_torchrl.results.scores import run_score, score_description, scores_by_variant
+from dyne_torchrl.results.study import Trial, best_by_kind, best_trial, tuned_label
+from dyne_torchrl.results.variants import ResultsError, env_title
 
 #: The rank test's level for "above the null".
 ALPHA = 0.05
@@ -97,8 +98,8 @@ def parse_claims(text: str) -> list[Claim]:
 def tuned_claims(trials: Sequence[Trial]) -> list[Claim]:
     """The claims of the seed's future work ("tune ν_e, ν_d for a fair evaluation") that a ν
     study makes: the best complete trial of each regularized kind, by the variant name its
-    reruns on the reported seeds carry (:meth:`~dyne_torchrl.study.Trial.variant`), so that no
-    tuned ν is typed into a marker. None before a trial is complete."""
+    reruns on the reported seeds carry (:meth:`~dyne_torchrl.results.study.Trial.variant`), so that
+    no tuned ν is typed into a marker. None before a trial is complete."""
     overall = best_trial(trials)
     return [
         Claim(trial.variant(), tuned_label(trial, overall))
@@ -290,9 +291,10 @@ def verdict_table(
         f"the exact rank test's one-sided p; Holm p: that p after Holm's step-down adjustment "
         f"over the table's {len(claims)} claims (claims without runs on the null's seeds "
         f"count as p = 1{holm_scope}){against}. "
-        f"Verdict (dyne_torchrl.verdicts), in this order on the printed numbers: supported when "
-        f"the interval lies above 0 and Holm p < {ALPHA:g}; not supported when its upper end "
-        f"lies below δ, one run's decoder noise (the runs exclude a gain that large); "
+        f"Verdict (dyne_torchrl.results.verdicts), in this order on the printed numbers: "
+        f"supported when the interval lies above 0 and Holm p < {ALPHA:g}; not supported when "
+        f"its upper end lies below δ, one run's decoder noise (the runs exclude a gain that "
+        f"large); "
         f"otherwise cannot tell at this n, and always below {MIN_SEEDS} seeds.{versus_rule} "
         "δ is estimated from the null's draws; percentile "
         "intervals at so few seeds are narrower than confidence intervals. "

@@ -6,9 +6,9 @@ A DynE run logs the decoder artifact it used ("Reusing decoder PATH" or "Buildin
 numbers on the data's latents and on the latent box, the latent error, and for a regularized
 decoder how far it moved from the seed's ν = 0 one). The cache lives outside the repository, so
 ``plot.py --geometry FILE`` copies those figures into a committed geometry file (one row per run)
-and marked ``kind=geometry`` tables (:mod:`dyne_torchrl.report`) show them per variant beside its
-curves: what each variant's regularizer did to the map it learnt through. The artifact's files
-are checked against its manifest's checksums before its figures are read.
+and marked ``kind=geometry`` tables (:mod:`dyne_torchrl.results.report`) show them per variant
+beside its curves: what each variant's regularizer did to the map it learnt through. The artifact's
+files are checked against its manifest's checksums before its figures are read.
 
 A null draw (``embedding.decoder_seed`` at ν = 0) records no move; its |Δa| is measured here,
 against its seed's own DynE-TD3 decoder on the same box sample
@@ -36,7 +36,7 @@ from omegaconf import OmegaConf
 from dyne_torchrl.cache import MANIFEST, ArtifactError, verify_checksums
 from dyne_torchrl.checkpoint import atomic_file
 from dyne_torchrl.embedding.artifact import GEOMETRY
-from dyne_torchrl.runs import (
+from dyne_torchrl.results.runs import (
     Run,
     file_order,
     read_rows,
@@ -44,7 +44,7 @@ from dyne_torchrl.runs import (
     run_label,
     written_revision,
 )
-from dyne_torchrl.variants import ResultsError, env_title, variant_sort_key
+from dyne_torchrl.results.variants import ResultsError, env_title, variant_sort_key
 
 #: The decoder figures a geometry file keeps (a decoder's ``geometry.json`` keys).
 FIGURES = (

@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from dyne_torchrl.anchors import Anchor
-from dyne_torchrl.runs import Run
-from dyne_torchrl.variants import env_order, env_title, variant_sort_key
+from dyne_torchrl.results.anchors import Anchor
+from dyne_torchrl.results.runs import Run
+from dyne_torchrl.results.variants import env_order, env_title, variant_sort_key
 
 
 @dataclass(frozen=True)
@@ -120,7 +120,7 @@ def plot_curves(
     xlabel: str = "environment steps",
 ) -> Path:
     """Draw the curves to a PNG: one panel per environment, one line per variant, CI shaded;
-    each of ``anchors`` (published curves, :mod:`dyne_torchrl.anchors`) dashed in its panel,
+    each of ``anchors`` (published curves, :mod:`dyne_torchrl.results.anchors`) dashed in its panel,
     mean ± std shaded, over our runs' span only."""
     # matplotlib is an optional dependency (the "plot" extra); its object API needs no backend.
     from matplotlib import colormaps

@@ -1,7 +1,8 @@
 """The markdown table of learning curves at chosen steps, and what an interval over few runs says.
 
 :func:`few_seeds_caveat` is the note every table's caption carries (this one, the statistics
-table of :mod:`dyne_torchrl.aggregates` and the null table of :mod:`dyne_torchrl.decoder_null`).
+table of :mod:`dyne_torchrl.results.aggregates` and the null table of
+:mod:`dyne_torchrl.results.decoder_null`).
 """
 
 from __future__ import annotations
@@ -9,9 +10,9 @@ from __future__ import annotations
 import functools
 from collections.abc import Iterable, Sequence
 
-from dyne_torchrl.anchors import Anchor
-from dyne_torchrl.curves import Curve, step_label, value_at
-from dyne_torchrl.variants import env_title
+from dyne_torchrl.results.anchors import Anchor
+from dyne_torchrl.results.curves import Curve, step_label, value_at
+from dyne_torchrl.results.variants import env_title
 
 #: The steps of the results table by default: where SPEC §7 reads the DynE reference's curves.
 DEFAULT_STEPS = (1000, 9000, 24000, 49000)

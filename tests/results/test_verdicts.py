@@ -1,5 +1,5 @@
-"""The verdicts on the seed's claims (``dyne_torchrl.verdicts``): the rule on hand-made cases,
-and the table from runs."""
+"""The verdicts on the seed's claims (``dyne_torchrl.results.verdicts``): the rule on hand-made
+cases, and the table from runs."""
 
 import re
 from pathlib import Path
@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from test_results import write_run
 
-from dyne_torchrl.anchors import PUBLISHED
 from dyne_torchrl.config.naming import PAPER_COEFFS
-from dyne_torchrl.decoder_null import NullComparison
-from dyne_torchrl.runs import Run, find_runs
-from dyne_torchrl.study import Trial
-from dyne_torchrl.variants import ResultsError
-from dyne_torchrl.verdicts import (
+from dyne_torchrl.results.anchors import PUBLISHED
+from dyne_torchrl.results.decoder_null import NullComparison
+from dyne_torchrl.results.runs import Run, find_runs
+from dyne_torchrl.results.study import Trial
+from dyne_torchrl.results.variants import ResultsError
+from dyne_torchrl.results.verdicts import (
     CANNOT_TELL,
     NOT_SUPPORTED,
     SUPPORTED,

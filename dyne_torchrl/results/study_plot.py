@@ -1,4 +1,5 @@
-"""The plot of an Optuna study of ν (:mod:`dyne_torchrl.study`): score by trial, by ν_d and ν_e."""
+"""The plot of an Optuna study of ν (:mod:`dyne_torchrl.results.study`): score by trial, by ν_d and
+ν_e."""
 
 from __future__ import annotations
 
@@ -9,8 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from dyne_torchrl.checkpoint import atomic_file
-from dyne_torchrl.study import NU_INTERVAL, TARGET_COEFFS, Trial, kind_order
-from dyne_torchrl.variants import ResultsError
+from dyne_torchrl.results.study import NU_INTERVAL, TARGET_COEFFS, Trial, kind_order
+from dyne_torchrl.results.variants import ResultsError
 
 
 def plot_study(trials: Sequence[Trial], path: str | os.PathLike) -> Path:

@@ -1,13 +1,13 @@
-"""The ν sweep's geometry as a table (``dyne_torchrl.sweep_table``): hand-made sweeps."""
+"""The ν sweep's geometry as a table (``dyne_torchrl.results.sweep_table``): hand-made sweeps."""
 
 import math
 
 import pytest
 
 from dyne_torchrl.embedding.nu_sweep import COLUMNS, write_rows
-from dyne_torchrl.report import regenerate
-from dyne_torchrl.sweep_table import _nu, _number, read_sweep, sweep_table
-from dyne_torchrl.variants import ResultsError
+from dyne_torchrl.results.report import regenerate
+from dyne_torchrl.results.sweep_table import _nu, _number, read_sweep, sweep_table
+from dyne_torchrl.results.variants import ResultsError
 
 
 def row(kind, nu, iso, seed=0, target="decoder", latent_error=0.01, delta=math.nan):

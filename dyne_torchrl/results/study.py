@@ -5,8 +5,8 @@ A study is a multirun of ``dyne_td3.py`` with ``hydra/sweeper=optuna_nu``
 ``hydra.sweep.subdir=trial${hydra.job.num}``) holding Hydra's ``.hydra/`` files and ``eval.csv``,
 and the sweep directory gets Optuna's ``optimization_results.yaml`` when the study ends.
 :func:`read_study` lists every trial, finished or not, with the settings it ran and its score
-computed as the objective computed it (:func:`dyne_torchrl.scores.learning_score` after the run's
-``agent.init_random_steps``), and checks the best of them against Optuna's own record.
+computed as the objective computed it (:func:`dyne_torchrl.evaluation.learning_score` after the
+run's ``agent.init_random_steps``), and checks the best of them against Optuna's own record.
 """
 
 from __future__ import annotations
@@ -23,10 +23,10 @@ from omegaconf import OmegaConf
 
 from dyne_torchrl.checkpoint import EVAL_LOG, atomic_file
 from dyne_torchrl.config.naming import ISO_NAMES, TARGET_NAMES, variant_name
+from dyne_torchrl.evaluation import learning_score
 from dyne_torchrl.objectives.iso_settings import ISO_TARGETS
-from dyne_torchrl.runs import read_rows, read_run, written_revision
-from dyne_torchrl.scores import learning_score
-from dyne_torchrl.variants import ResultsError
+from dyne_torchrl.results.runs import read_rows, read_run, written_revision
+from dyne_torchrl.results.variants import ResultsError
 
 #: Optuna's record of the study's best trial, in the sweep directory (the Hydra sweeper's file).
 OPTUNA_RESULTS = "optimization_results.yaml"
@@ -127,9 +127,9 @@ class Trial:
 def read_study(sweep_dir: str | os.PathLike, revision: str = "") -> list[Trial]:
     """Every trial under ``sweep_dir`` (each directory with a ``.hydra/config.yaml``), in trial
     order; ``revision`` names the code of the trials whose checkpoints record none (a trial's own
-    record wins, :func:`~dyne_torchrl.runs.written_revision`). A trial that did not finish is listed
-    with a NaN score and a status saying how far it got. Raises :class:`ResultsError` if there
-    is no trial, a file cannot be read, or the best score disagrees with ``sweep_dir``'s
+    record wins, :func:`~dyne_torchrl.results.runs.written_revision`). A trial that did not finish
+    is listed with a NaN score and a status saying how far it got. Raises :class:`ResultsError` if
+    there is no trial, a file cannot be read, or the best score disagrees with ``sweep_dir``'s
     ``optimization_results.yaml``."""
     sweep_dir = Path(sweep_dir)
     if not sweep_dir.is_dir():

@@ -1,5 +1,6 @@
-"""The marked tables of markdown files (``dyne_torchrl.report``, ``sota_scripts/tables.py``): every
-table in docs/ is what its committed curves files make, and the machinery on synthetic runs."""
+"""The marked tables of markdown files (``dyne_torchrl.results.report``,
+``sota_scripts/tables.py``): every table in docs/ is what its committed curves files make, and the
+machinery on synthetic runs."""
 
 import importlib.util
 from pathlib import Path
@@ -7,23 +8,23 @@ from pathlib import Path
 import pytest
 from test_results import write_run
 
-from dyne_torchrl.aggregates import statistics_table
-from dyne_torchrl.curve_table import markdown_table
-from dyne_torchrl.curves import learning_curves
-from dyne_torchrl.decoder_null import null_table
-from dyne_torchrl.report import (
+from dyne_torchrl.results.aggregates import statistics_table
+from dyne_torchrl.results.curve_table import markdown_table
+from dyne_torchrl.results.curves import learning_curves
+from dyne_torchrl.results.decoder_null import null_table
+from dyne_torchrl.results.report import (
     TABLE_OPTIONS,
     marked_tables,
     marker_options,
     regenerate,
     update_tables,
 )
-from dyne_torchrl.runs import find_runs, shifted, write_curves
-from dyne_torchrl.study import Trial, study_summary, write_study_csv
-from dyne_torchrl.variants import ResultsError
-from dyne_torchrl.verdicts import Claim, verdict_table
+from dyne_torchrl.results.runs import find_runs, shifted, write_curves
+from dyne_torchrl.results.study import Trial, study_summary, write_study_csv
+from dyne_torchrl.results.variants import ResultsError
+from dyne_torchrl.results.verdicts import Claim, verdict_table
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 REPS = 200
 
 

@@ -2,8 +2,8 @@
 
 ``sota_scripts/nu_sweep.py`` writes one row per kind, ν and seed
 (:mod:`dyne_torchrl.embedding.nu_sweep`); RESULTS.md §1-2 show those rows as marked tables
-(``kind=sweep``, :mod:`dyne_torchrl.report`), so that no figure of the geometry is typed by hand.
-A decoder sweep (``target=decoder``) shows each kind's distortions on data (eq. 11-13), the
+(``kind=sweep``, :mod:`dyne_torchrl.results.report`), so that no figure of the geometry is typed by
+hand. A decoder sweep (``target=decoder``) shows each kind's distortions on data (eq. 11-13), the
 condition number, the cost and how far the map moved; an encoder sweep (``encoder`` or ``both``,
 iso-enc) the encoder's distortions and its prediction error (eq. 1). The acting ν of each kind
 (:func:`~dyne_torchrl.embedding.nu_sweep.acting_nu`: its own distortion halved at an acceptable
@@ -30,7 +30,7 @@ from dyne_torchrl.embedding.nu_sweep import (
     mean_rows,
     own_measure,
 )
-from dyne_torchrl.variants import ResultsError
+from dyne_torchrl.results.variants import ResultsError
 
 #: The kinds' names in the seed's words.
 KIND_NAMES = {"none": "none", "iso": "iso", "log": "iso-log", "harmonic": "iso-harmonic"}

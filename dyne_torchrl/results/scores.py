@@ -15,15 +15,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from dyne_torchrl.runs import Run, run_label
-from dyne_torchrl.variants import ResultsError, variant_sort_key
-
-
-def learning_score(steps: np.ndarray, returns: np.ndarray, learning_starts: int = 0) -> float:
-    """Mean of ``returns`` over the evaluations at ``steps`` after ``learning_starts`` (the raw
-    step after which the agent updates); NaN if there is none."""
-    keep = np.asarray(steps) > learning_starts
-    return float(np.asarray(returns)[keep].mean()) if keep.any() else float("nan")
+from dyne_torchrl.evaluation import learning_score
+from dyne_torchrl.results.runs import Run, run_label
+from dyne_torchrl.results.variants import ResultsError, variant_sort_key
 
 
 def run_score(run: Run, until: int | None = None, include_untrained: bool = False) -> float:

@@ -1,4 +1,5 @@
-"""Effects against the decoder-noise null (``dyne_torchrl.decoder_null``) on hand-computed cases."""
+"""Effects against the decoder-noise null (``dyne_torchrl.results.decoder_null``) on hand-computed
+cases."""
 
 from pathlib import Path
 
@@ -6,8 +7,8 @@ import numpy as np
 import pytest
 from test_results import write_run
 
-from dyne_torchrl.anchors import PUBLISHED
-from dyne_torchrl.decoder_null import (
+from dyne_torchrl.results.anchors import PUBLISHED
+from dyne_torchrl.results.decoder_null import (
     compare_with_null,
     decoder_noise_sd,
     draw_lists,
@@ -22,7 +23,7 @@ from dyne_torchrl.decoder_null import (
     rank_test,
     spread_sentence,
 )
-from dyne_torchrl.runs import Run, find_runs
+from dyne_torchrl.results.runs import Run, find_runs
 
 REPS = 2000
 
@@ -169,7 +170,7 @@ def test_published_runs_are_not_compared_with_a_null_by_seed(null_sweep):
 
 
 def test_the_effects_plot_rows_are_each_seed_against_its_null(null_sweep, tmp_path):
-    from dyne_torchrl.null_plot import effect_rows, plot_null_effects
+    from dyne_torchrl.results.null_plot import effect_rows, plot_null_effects
 
     root, _ = null_sweep
     runs = find_runs([root])

@@ -1,11 +1,11 @@
 """The variants against the decoder-noise null, drawn: per seed, how far each run scored from its
-seed's null (:mod:`dyne_torchrl.decoder_null`).
+seed's null (:mod:`dyne_torchrl.results.decoder_null`).
 
 One panel per environment with null draws, one row per variant: a dot per seed at the variant's
 score minus its seed's null mean, the effect (their mean) with its interval, and as the first
 rows each null draw against the other draws of its seed, so that a variant's spread reads against
 what redrawing the decoder alone does. The band is ±δ, one run's score under decoder noise alone
-(:func:`~dyne_torchrl.decoder_null.decoder_noise_sd`).
+(:func:`~dyne_torchrl.results.decoder_null.decoder_noise_sd`).
 """
 
 from __future__ import annotations
@@ -17,19 +17,19 @@ from pathlib import Path
 
 import numpy as np
 
-from dyne_torchrl.aggregates import REPS
 from dyne_torchrl.checkpoint import atomic_file
 from dyne_torchrl.config.naming import null_variant
-from dyne_torchrl.decoder_null import (
+from dyne_torchrl.results.aggregates import REPS
+from dyne_torchrl.results.decoder_null import (
     decoder_noise_sd,
     draw_rows,
     has_redraws,
     null_scores,
     variant_rows,
 )
-from dyne_torchrl.runs import Run
-from dyne_torchrl.scores import run_score
-from dyne_torchrl.variants import env_title
+from dyne_torchrl.results.runs import Run
+from dyne_torchrl.results.scores import run_score
+from dyne_torchrl.results.variants import env_title
 
 
 def effect_rows(
@@ -42,7 +42,7 @@ def effect_rows(
 ) -> list[tuple[str, list[float], float, float, float]]:
     """``(name, per-seed effects, effect, low, high)``: each null draw against the other draws
     of its seed, then each variant against its seed's null (published runs left out): the rows
-    of the null table (:mod:`dyne_torchrl.decoder_null`), draws first."""
+    of the null table (:mod:`dyne_torchrl.results.decoder_null`), draws first."""
     null = null_scores(runs, env, baseline, score)
     members = {baseline, null_variant(baseline)}
     rows = [

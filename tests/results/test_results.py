@@ -1,4 +1,4 @@
-"""Results of sweeps (``dyne_torchrl.variants``, ``runs``, ``curves``, ``curve_table``,
+"""Results of sweeps (``dyne_torchrl.results.variants``, ``runs``, ``curves``, ``curve_table``,
 ``sota_scripts/plot.py``) on synthetic runs."""
 
 import importlib.util
@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
-from dyne_torchrl.anchors import read_anchors
 from dyne_torchrl.checkpoint import write_eval_log
-from dyne_torchrl.curve_table import few_seeds_caveat, markdown_table
-from dyne_torchrl.curves import Curve, bootstrap_ci, learning_curves, step_label
-from dyne_torchrl.report import summarize
-from dyne_torchrl.runs import (
+from dyne_torchrl.results.anchors import read_anchors
+from dyne_torchrl.results.curve_table import few_seeds_caveat, markdown_table
+from dyne_torchrl.results.curves import Curve, bootstrap_ci, learning_curves, step_label
+from dyne_torchrl.results.report import summarize
+from dyne_torchrl.results.runs import (
     CURVE_COLUMNS,
     embedding_steps,
     find_runs,
@@ -26,9 +26,9 @@ from dyne_torchrl.runs import (
     truncated,
     write_curves,
 )
-from dyne_torchrl.variants import ResultsError, env_title
+from dyne_torchrl.results.variants import ResultsError, env_title
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def write_run(

@@ -1,5 +1,5 @@
-"""The decoder geometry of runs (``dyne_torchrl.run_geometry``): read from the artifacts their logs
-name, checked, kept as a geometry file and tabulated per variant."""
+"""The decoder geometry of runs (``dyne_torchrl.results.run_geometry``): read from the artifacts
+their logs name, checked, kept as a geometry file and tabulated per variant."""
 
 import json
 import math
@@ -8,8 +8,8 @@ import pytest
 from test_results import write_run
 
 from dyne_torchrl.cache import MANIFEST, file_checksums
-from dyne_torchrl.report import regenerate
-from dyne_torchrl.run_geometry import (
+from dyne_torchrl.results.report import regenerate
+from dyne_torchrl.results.run_geometry import (
     FIGURES,
     actor_box_figures,
     decoder_artifact,
@@ -18,8 +18,8 @@ from dyne_torchrl.run_geometry import (
     redraw_delta,
     write_geometry,
 )
-from dyne_torchrl.runs import find_runs
-from dyne_torchrl.variants import ResultsError
+from dyne_torchrl.results.runs import find_runs
+from dyne_torchrl.results.variants import ResultsError
 
 
 def manifest_key(kind=None, nu_d=None, decoder_seed=None):

@@ -6,13 +6,13 @@ by their interquartile mean (IQM) and mean with stratified-bootstrap confidence 
 two variants by the probability of improvement ``P(X > Y)`` (the probability that a run of X beats
 a run of Y, a Mann-Whitney statistic) with its CI, and show the whole distribution as a
 performance profile. ``rliable`` is part of the ``plot`` extra. A run's score is
-:func:`dyne_torchrl.scores.run_score`.
+:func:`dyne_torchrl.results.scores.run_score`.
 
 Every run of this project is evaluated on the same episodes at each step (``dyne_td3.py``'s
 ``EVAL_SEED + step``), and runs of one seed share their dataset (and, for DynE variants, their
 encoder), so variants are also compared seed by seed: the mean paired difference with a
 percentile bootstrap over seeds, and against the decoder-noise null
-(:mod:`dyne_torchrl.decoder_null`).
+(:mod:`dyne_torchrl.results.decoder_null`).
 """
 
 from __future__ import annotations
@@ -25,11 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
-from dyne_torchrl.anchors import PUBLISHED
-from dyne_torchrl.curve_table import few_seeds_caveat
-from dyne_torchrl.curves import bootstrap_ci
-from dyne_torchrl.runs import Run, published_variants, run_label
-from dyne_torchrl.scores import (
+from dyne_torchrl.results.anchors import PUBLISHED
+from dyne_torchrl.results.curve_table import few_seeds_caveat
+from dyne_torchrl.results.curves import bootstrap_ci
+from dyne_torchrl.results.runs import Run, published_variants, run_label
+from dyne_torchrl.results.scores import (
     complete_runs,
     final_return,
     run_score,
@@ -37,7 +37,7 @@ from dyne_torchrl.scores import (
     scores_by_variant,
     step0_return,
 )
-from dyne_torchrl.variants import env_title
+from dyne_torchrl.results.variants import env_title
 
 #: Bootstrap resamples of every interval by default (rliable's recommended minimum; its
 #: bootstrap is a Python loop, about 1.5 ms a resample for P(X > Y) of 5 runs each here).

@@ -1,12 +1,13 @@
 """The documents a set of runs makes: curves, tables and statistics, and the tables in docs/.
 
 :func:`summarize` writes what ``sota_scripts/plot.py`` and ``reproduce.py`` make of runs: their
-learning curves and table (:mod:`dyne_torchrl.curves`, :mod:`dyne_torchrl.curve_table`) beside
-rliable's aggregate statistics and performance profiles (:mod:`dyne_torchrl.aggregates`) and,
-where the runs hold null draws, their effects against the decoder-noise null
-(:mod:`dyne_torchrl.decoder_null`) and the verdicts on the seed's claims
-(:mod:`dyne_torchrl.verdicts`); the ν sweep's geometry (:mod:`dyne_torchrl.sweep_table`) and
-the geometry of the decoders runs acted through (:mod:`dyne_torchrl.run_geometry`).
+learning curves and table (:mod:`dyne_torchrl.results.curves`,
+:mod:`dyne_torchrl.results.curve_table`) beside rliable's aggregate statistics and performance
+profiles (:mod:`dyne_torchrl.results.aggregates`) and, where the runs hold null draws, their
+effects against the decoder-noise null (:mod:`dyne_torchrl.results.decoder_null`) and the verdicts
+on the seed's claims (:mod:`dyne_torchrl.results.verdicts`); the ν sweep's geometry
+(:mod:`dyne_torchrl.results.sweep_table`) and the geometry of the decoders runs acted through
+(:mod:`dyne_torchrl.results.run_geometry`).
 
 A markdown file's generated tables sit between markers that say how to make them::
 
@@ -29,20 +30,20 @@ import shlex
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
-from dyne_torchrl.aggregates import REPS, plot_performance_profiles, statistics_table
-from dyne_torchrl.anchors import Anchor, anchors_for, read_anchors
 from dyne_torchrl.checkpoint import atomic_file
-from dyne_torchrl.curve_table import DEFAULT_STEPS, markdown_table
-from dyne_torchrl.curves import learning_curves, plot_curves
-from dyne_torchrl.decoder_null import null_table
-from dyne_torchrl.null_plot import plot_null_effects
-from dyne_torchrl.run_geometry import DEFAULT_FIGURES, geometry_table, read_geometry
-from dyne_torchrl.runs import Run, load_runs, shifted, truncated
-from dyne_torchrl.scores import run_score
-from dyne_torchrl.study import read_study_csv, study_summary
-from dyne_torchrl.sweep_table import read_sweep, sweep_table
-from dyne_torchrl.variants import ResultsError
-from dyne_torchrl.verdicts import parse_claims, tuned_claims, verdict_table
+from dyne_torchrl.results.aggregates import REPS, plot_performance_profiles, statistics_table
+from dyne_torchrl.results.anchors import Anchor, anchors_for, read_anchors
+from dyne_torchrl.results.curve_table import DEFAULT_STEPS, markdown_table
+from dyne_torchrl.results.curves import learning_curves, plot_curves
+from dyne_torchrl.results.decoder_null import null_table
+from dyne_torchrl.results.null_plot import plot_null_effects
+from dyne_torchrl.results.run_geometry import DEFAULT_FIGURES, geometry_table, read_geometry
+from dyne_torchrl.results.runs import Run, load_runs, shifted, truncated
+from dyne_torchrl.results.scores import run_score
+from dyne_torchrl.results.study import read_study_csv, study_summary
+from dyne_torchrl.results.sweep_table import read_sweep, sweep_table
+from dyne_torchrl.results.variants import ResultsError
+from dyne_torchrl.results.verdicts import parse_claims, tuned_claims, verdict_table
 
 #: The x-axis label of curves whose DynE runs start after their embedding's random steps.
 INTERACTION_LABEL = "environment steps, the embedding's random steps included"
@@ -55,8 +56,9 @@ INTERACTION_NOTE = (
 
 
 def windowed(runs: Sequence[Run], until: int | None, since: int | None) -> list[Run]:
-    """The runs' evaluations from ``since`` to ``until`` (:func:`~dyne_torchrl.runs.truncated`),
-    runs with none left out; an error if no run has one."""
+    """The runs' evaluations from ``since`` to ``until``
+    (:func:`~dyne_torchrl.results.runs.truncated`), runs with none left out; an error if no run has
+    one."""
     if until is None and since is None:
         return list(runs)
     kept = [run for run in (truncated(run, until, since) for run in runs) if len(run.steps)]
@@ -111,17 +113,17 @@ def summarize_runs(
     tabulate them in ``<out_dir>/<name>.md``; return the curves' PNG and the table's path.
 
     The table holds the curves at ``steps``, rliable's aggregate statistics against
-    ``baseline`` (:mod:`dyne_torchrl.aggregates`, ``reps`` bootstrap resamples, default its
+    ``baseline`` (:mod:`dyne_torchrl.results.aggregates`, ``reps`` bootstrap resamples, default its
     ``REPS``) and, where the runs hold null draws of ``baseline``, their effects against that
-    null (:func:`~dyne_torchrl.decoder_null.null_table`). ``until``: only the evaluations at or
-    before that step count, so that runs of different lengths compare over a common span;
+    null (:func:`~dyne_torchrl.results.decoder_null.null_table`). ``until``: only the evaluations
+    at or before that step count, so that runs of different lengths compare over a common span;
     ``since``: only those at or after it (a late window's score, less noisy than the last
     evaluation). ``include_untrained``: score every evaluation, step 0 included (the tables
     before issue 26).
     ``interaction``: curves against all the env steps a run used, its embedding's random steps
     first (the scores do not depend on it). ``anchors``: published curves drawn and tabulated
-    beside the runs of their environment (an :class:`~dyne_torchrl.anchors.AnchorError` if none
-    is for the runs' environments)."""
+    beside the runs of their environment (an :class:`~dyne_torchrl.results.anchors.AnchorError` if
+    none is for the runs' environments)."""
     reps = REPS if reps is None else reps
     runs = windowed(runs, until, since)
     anchors = anchors_for(anchors, {run.env for run in runs})
