@@ -9,7 +9,7 @@ import shutil
 import subprocess
 
 import pytest
-from test_results import write_run
+from run_dirs import write_run
 
 from dyne_torchrl.checkpoint import file_sha256
 from dyne_torchrl.provenance import DIRTY, _revision, is_commit, same_code

@@ -94,7 +94,7 @@ def test_published_runs_compare_with_ours_unpaired():
 
 
 def test_our_runs_pair_with_ours_and_never_with_published_ones(tmp_path):
-    from test_results import write_run
+    from run_dirs import write_run
 
     steps = list(range(0, 300_001, 5000))
     for seed in range(3):

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_results import write_run
+from run_dirs import write_run
 
 from dyne_torchrl.results.anchors import PUBLISHED
 from dyne_torchrl.results.decoder_null import (

@@ -6,7 +6,7 @@ import importlib.util
 from pathlib import Path
 
 import pytest
-from test_results import write_run
+from run_dirs import write_run
 
 from dyne_torchrl.results.aggregates import statistics_table
 from dyne_torchrl.results.curve_table import markdown_table

@@ -8,9 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from omegaconf import OmegaConf
+from run_dirs import write_run
 
-from dyne_torchrl.checkpoint import write_eval_log
 from dyne_torchrl.results.anchors import read_anchors
 from dyne_torchrl.results.curve_table import few_seeds_caveat, markdown_table
 from dyne_torchrl.results.curves import Curve, bootstrap_ci, learning_curves, step_label
@@ -29,40 +28,6 @@ from dyne_torchrl.results.runs import (
 from dyne_torchrl.results.variants import ResultsError, env_title
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def write_run(
-    sweep,
-    env,
-    agent,
-    seed,
-    returns,
-    steps=None,
-    kind=None,
-    target="decoder",
-    decoder_seed=None,
-    coeffs=None,
-    init_random_steps=0,
-    total_steps=None,
-):
-    """A run directory as dyne_td3.py leaves it: eval.csv and .hydra/config.yaml."""
-    draw = "" if decoder_seed is None else f"_dseed{decoder_seed}"
-    run = sweep / env / agent / f"iso-{kind}-{target}" / f"seed{seed}{draw}"
-    (run / ".hydra").mkdir(parents=True)
-    config = {
-        "env": {"name": env},
-        "agent": {"name": agent, "init_random_steps": init_random_steps},
-        "iso": {"kind": kind, "target": target, **(coeffs or {})},
-        "embedding": {"dataset_size": 100_000, "k": 4, "decoder_seed": decoder_seed},
-        "seed": seed,
-        **({} if total_steps is None else {"total_steps": total_steps}),
-        # Saved unresolved by Hydra, and unresolvable outside a Hydra run: must not be read.
-        "cache_dir": "${hydra:runtime.cwd}/.dyne_cache",
-    }
-    (run / ".hydra" / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(config)))
-    steps = range(0, 1000 * len(returns), 1000) if steps is None else steps
-    write_eval_log(run, list(zip(steps, returns, strict=True)))
-    return run
 
 
 def test_bootstrap_ci_contains_the_mean_and_shrinks_with_more_seeds():

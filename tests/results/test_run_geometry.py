@@ -5,7 +5,7 @@ import json
 import math
 
 import pytest
-from test_results import write_run
+from run_dirs import write_run
 
 from dyne_torchrl.cache import MANIFEST, file_checksums
 from dyne_torchrl.results.report import regenerate

@@ -4,7 +4,7 @@ runs at other weights apart."""
 
 import numpy as np
 import pytest
-from test_results import write_run
+from run_dirs import write_run
 
 from dyne_torchrl.evaluation import learning_score
 from dyne_torchrl.results.aggregates import (

@@ -3,7 +3,6 @@ hand-built trial directories: scores, unfinished trials, Optuna's record, the CS
 input."""
 
 import csv
-import importlib.util
 import math
 import re
 from pathlib import Path
@@ -11,6 +10,7 @@ from pathlib import Path
 import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
+from run_dirs import study_script
 
 from dyne_torchrl.checkpoint import write_eval_log
 from dyne_torchrl.config.naming import variant_name
@@ -232,14 +232,6 @@ def test_the_summary_names_the_best_of_each_kind_and_its_reruns():
         "| `iso=log iso.target=both iso.decoder_coeff=0.02 iso.encoder_coeff=0.003` |"
     )
     assert rows[-1].startswith("| iso-harmonic | 3 | -12.50 | iso-harmonic-TD3 (ν_d=0.1) |")
-
-
-def study_script():
-    """``sota_scripts/study.py`` as a module (its ``main``)."""
-    spec = importlib.util.spec_from_file_location("study_script", ROOT / "sota_scripts/study.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_the_script_prints_the_best_as_overrides(tmp_path, capsys):

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_results import write_run
+from run_dirs import write_run
 
 from dyne_torchrl.config.naming import PAPER_COEFFS
 from dyne_torchrl.results.anchors import PUBLISHED

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from run_dirs import study_script
 from test_dyne_td3_script import TINY_AGENT, TINY_EMBEDDING
-from test_study import study_script
 
 from dyne_torchrl.checkpoint import read_eval_log
 from dyne_torchrl.results.study import read_study

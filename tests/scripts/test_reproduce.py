@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 import torch
+from run_dirs import write_run
 from test_dyne_td3_script import TINY_AGENT, TINY_EMBEDDING
-from test_results import write_run
 
 from dyne_torchrl.checkpoint import read_eval_log
 from dyne_torchrl.results.runs import find_runs
