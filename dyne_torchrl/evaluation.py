@@ -1,5 +1,6 @@
 """Evaluation of a policy: deterministic episodes on seeded envs, the training episodes' returns,
-and a video of the final policy (sent to the logger where it shows videos)."""
+a run's score (:func:`learning_score`) and a video of the final policy (sent to the logger where
+it shows videos)."""
 
 from __future__ import annotations
 

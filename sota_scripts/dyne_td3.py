@@ -41,7 +41,7 @@ def main(cfg: DictConfig) -> float:
 def run(cfg: DictConfig, run_dir: Path) -> float:
     """Train the agent of ``cfg`` with outputs in ``run_dir``; return the run's score, its mean
     evaluation return after learning began, step 0 apart (the objective ``hydra/sweeper=optuna_nu``
-    maximizes; ``dyne_torchrl.results.scores.run_score``)."""
+    maximizes; ``dyne_torchrl.evaluation.learning_score``)."""
     check_config(cfg, run_dir)  # direct callers skip the Hydra callback
     if HydraConfig.initialized():
         warn_ignored_settings(cfg, list(HydraConfig.get().overrides.task))

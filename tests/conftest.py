@@ -41,8 +41,8 @@ ANCHOR_CSV = (
 
 @pytest.fixture
 def anchor_file(tmp_path):
-    """A small published-curves file (``dyne_torchrl.results.anchors``): Hopper at 0, 5k, 10k
-    steps."""
+    """A small published-curves file (``dyne_torchrl.results.anchors``): Hopper at 0, 5k and
+    10k steps."""
     path = tmp_path / "anchors.csv"
     path.write_text(ANCHOR_CSV)
     return path

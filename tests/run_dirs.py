@@ -1,6 +1,7 @@
 """Run and study directories as the scripts leave them, built by hand for the tests of
-``dyne_torchrl.results`` and of the scripts that read them (a module of tests/, which the root
-conftest puts on the path: every test directory can import it, run alone or together)."""
+``dyne_torchrl.results`` and of the scripts that read them (a module of tests/, which pytest
+puts on sys.path with tests/conftest.py: every test directory can import it, run alone or
+together)."""
 
 import importlib.util
 from pathlib import Path

@@ -57,8 +57,8 @@ INTERACTION_NOTE = (
 
 def windowed(runs: Sequence[Run], until: int | None, since: int | None) -> list[Run]:
     """The runs' evaluations from ``since`` to ``until``
-    (:func:`~dyne_torchrl.results.runs.truncated`), runs with none left out; an error if no run has
-    one."""
+    (:func:`~dyne_torchrl.results.runs.truncated`), runs with none left out; an error if no run
+    has one."""
     if until is None and since is None:
         return list(runs)
     kept = [run for run in (truncated(run, until, since) for run in runs) if len(run.steps)]

@@ -2,16 +2,16 @@
 
 A run is a directory holding ``eval.csv`` (columns ``step,return``, see
 :mod:`dyne_torchrl.checkpoint`) and Hydra's ``.hydra/config.yaml``, from which its variant is read
-(:mod:`dyne_torchrl.results.variants`); a sweep directory is any tree of runs (a Hydra multirun, or
-several).
+(:mod:`dyne_torchrl.results.variants`); a sweep directory is any tree of runs (a Hydra multirun,
+or several).
 
 A curves file (:func:`write_curves`, :func:`read_curves`) holds the same runs as a small CSV, one
 row per run and evaluation step (:data:`CURVE_COLUMNS`), with the code revision the runs came from:
 the committed source of the tables in ``docs/`` (:mod:`dyne_torchrl.results.report`). A run
-directory's revision is the one its checkpoint records (:func:`recorded_revision`); a caller's name
-for it (``plot.py --revision``) is used for runs that record none (made before the record existed)
-and, for the others, only where it names what they record (a short hash): a run's record always
-wins.
+directory's revision is the one its checkpoint records (:func:`recorded_revision`); a caller's
+name for it (``plot.py --revision``) is used for runs that record none (made before the record
+existed) and, for the others, only where it names what they record (a short hash): a run's
+record always wins.
 """
 
 from __future__ import annotations

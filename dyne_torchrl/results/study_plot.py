@@ -1,5 +1,5 @@
-"""The plot of an Optuna study of ν (:mod:`dyne_torchrl.results.study`): score by trial, by ν_d and
-ν_e."""
+"""The plot of an Optuna study of ν (:mod:`dyne_torchrl.results.study`): score by trial, by
+ν_d and ν_e."""
 
 from __future__ import annotations
 

@@ -1,8 +1,8 @@
 """The order of variants in legends and tables, and the ids of tasks.
 
 A variant's name comes from its run's config (:func:`dyne_torchrl.config.naming.variant_name`,
-read by :func:`dyne_torchrl.results.runs.read_run`), the same name as its wandb group and run
-directory.
+read by :func:`dyne_torchrl.results.runs.read_run`), the same name as its wandb group and
+run directory.
 """
 
 from __future__ import annotations

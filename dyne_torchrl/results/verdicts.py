@@ -8,8 +8,8 @@ difference to it over the shared seeds. The rule, in one place so that a verdict
 from its numbers, applied in this order to the numbers as the table prints them (2 decimals):
 
 - against the null, with δ = the SD of one run's score under decoder noise alone
-  (:func:`~dyne_torchrl.results.decoder_null.decoder_noise_sd`, the null draws' pooled within-seed
-  SD):
+  (:func:`~dyne_torchrl.results.decoder_null.decoder_noise_sd`, the null draws' pooled
+  within-seed SD):
 
   1. **supported** when the effect's interval lies above 0 and the rank test puts X above the
      null at level :data:`ALPHA` for the whole table: its one-sided p, Holm-adjusted over the
@@ -294,8 +294,8 @@ def verdict_table(
         f"Verdict (dyne_torchrl.results.verdicts), in this order on the printed numbers: "
         f"supported when the interval lies above 0 and Holm p < {ALPHA:g}; not supported when "
         f"its upper end lies below δ, one run's decoder noise (the runs exclude a gain that "
-        f"large); "
-        f"otherwise cannot tell at this n, and always below {MIN_SEEDS} seeds.{versus_rule} "
+        f"large); otherwise cannot tell at this n, and always below {MIN_SEEDS} seeds."
+        f"{versus_rule} "
         "δ is estimated from the null's draws; percentile "
         "intervals at so few seeds are narrower than confidence intervals. "
         + few_seeds_caveat(counts, "each interval", "the effect")

@@ -1,5 +1,5 @@
-"""Effects against the decoder-noise null (``dyne_torchrl.results.decoder_null``) on hand-computed
-cases."""
+"""Effects against the decoder-noise null on hand-computed cases
+(``dyne_torchrl.results.decoder_null``)."""
 
 from pathlib import Path
 

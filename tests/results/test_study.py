@@ -1,6 +1,6 @@
 """The ν study read back (``dyne_torchrl.results.study``, ``sota_scripts/study.py``) from
-hand-built trial directories: scores, unfinished trials, Optuna's record, the CSV and plot, bad
-input."""
+hand-built trial directories: scores, unfinished trials, Optuna's record, the CSV and plot,
+bad input."""
 
 import csv
 import math
