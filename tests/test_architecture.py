@@ -115,6 +115,41 @@ def test_no_import_cycle_between_parts():
     assert not cycles, f"these parts import themselves through others: {cycles}"
 
 
+def _module_edges() -> dict[str, set[str]]:
+    """``{module: modules it imports}`` over the package's files, by dotted name
+    (``dyne_torchrl.results.report``): the parts' graph above sees a package as one node."""
+
+    def module_of(path: Path) -> str:
+        relative = path.relative_to(PACKAGE.parent).with_suffix("")
+        parts = relative.parts[:-1] if relative.name == "__init__" else relative.parts
+        return ".".join(parts)
+
+    modules = {module_of(path) for path in PACKAGE.rglob("*.py")}
+    graph: dict[str, set[str]] = {}
+    for path in PACKAGE.rglob("*.py"):
+        source = module_of(path)
+        for module, names in _imports(path):
+            reached = {f"{module}.{name}" for name in names} & modules or {module}
+            graph.setdefault(source, set()).update(reached & modules - {source})
+    return graph
+
+
+def test_no_import_cycle_between_modules():
+    """Inside a part too (``results/``, ``embedding/``...): no module imports itself through
+    others, function-local imports included."""
+    graph = _module_edges()
+
+    def reaches(start: str, goal: str, seen: set[str]) -> bool:
+        for nxt in graph.get(start, ()):
+            if nxt == goal or (nxt not in seen and reaches(nxt, goal, seen | {nxt})):
+                return True
+        return False
+
+    assert len(graph) > 40  # the graph was read (every module of the package)
+    cycles = sorted(module for module in graph if reaches(module, module, {module}))
+    assert not cycles, f"these modules import themselves through others: {cycles}"
+
+
 def test_no_private_name_crosses_a_module():
     private = [
         f"{path.relative_to(PACKAGE)}: from {module} import {name}"

@@ -1,4 +1,4 @@
-"""The typed schema of the Hydra config: one dataclass per group, registered in the ConfigStore.
+"""The typed schema of the Hydra config: one dataclass per group (stored by config/store.py).
 
 Each YAML option of a group lists its group's schema first in its ``defaults`` (``base_env``,
 ``base_agent``, ...), and ``config.yaml`` / ``train_embedding.yaml`` / ``nu_sweep.yaml`` list
@@ -15,7 +15,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
 from dyne_torchrl.objectives.iso_settings import (
@@ -259,35 +258,3 @@ class NuSweepJobSchema(_JobSchema):
     seeds: list[int] = field(default_factory=lambda: [0], metadata={"low": 0, "high": SEED_MAX})
     max_latent_error: float = positive(0.1)
     out: str | None = None
-
-
-def register_configs() -> None:
-    """Store every schema in Hydra's ConfigStore (idempotent)."""
-    from dyne_torchrl.config.embedding_schema import settings_schema  # builds on this module
-    from dyne_torchrl.embedding.config import (
-        RENAMED_SETTINGS,
-        PixelEmbeddingSettings,
-        StateEmbeddingSettings,
-    )
-
-    store = ConfigStore.instance()
-    store.store(name="base_config", node=ConfigSchema)
-    store.store(name="base_embedding_job", node=EmbeddingJobSchema)
-    store.store(name="base_nu_sweep_job", node=NuSweepJobSchema)
-    store.store(name="base_sac_config", node=SacConfigSchema)
-    for group, schema in (
-        ("env", EnvSchema),
-        ("obs", ObsSchema),
-        ("agent", AgentSchema),
-        ("iso", IsoSchema),
-        ("logger", LoggerSchema),
-    ):
-        store.store(group=group, name=f"base_{group}", node=schema)
-    for option, config_class, schema in (
-        ("state", StateEmbeddingSettings, "state"),
-        ("pixels", PixelEmbeddingSettings, "pixel"),
-    ):
-        node = settings_schema(
-            f"{schema.title()}EmbeddingSchema", config_class, option, RENAMED_SETTINGS
-        )
-        store.store(group="embedding", name=f"base_{schema}_embedding", node=node)
