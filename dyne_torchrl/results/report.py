@@ -43,7 +43,12 @@ from dyne_torchrl.results.scores import run_score
 from dyne_torchrl.results.study import read_study_csv, study_summary
 from dyne_torchrl.results.sweep_table import read_sweep, sweep_table
 from dyne_torchrl.results.variants import ResultsError
-from dyne_torchrl.results.verdicts import parse_claims, tuned_claims, verdict_table
+from dyne_torchrl.results.verdicts import (
+    equivalence_table,
+    parse_claims,
+    tuned_claims,
+    verdict_table,
+)
 
 #: The x-axis label of curves whose DynE runs start after their embedding's random steps.
 INTERACTION_LABEL = "environment steps, the embedding's random steps included"
@@ -177,6 +182,7 @@ OPTION_TYPES: dict[str, Callable[[str], object]] = {
     "include_untrained": _flag,
     "include_baseline": _flag,
     "claims": str,
+    "pairs": str,
     "study": str,
     "top": int,
     "versus": str,
@@ -198,6 +204,7 @@ TABLE_OPTIONS = {
         "seed",
         "include_untrained",
     ),
+    "equivalence": (*_COMMON, "pairs", "baseline", "reps", "seed", "include_untrained"),
     "sweep": ("source",),  # a ν sweep's CSV (sota_scripts/nu_sweep.py), not a curves file
     "geometry": ("source", "env", "figures"),  # a geometry file (plot.py --geometry)
     "study": ("source", "top"),  # a ν study's CSV (sota_scripts/study.py)
@@ -225,6 +232,10 @@ def marker_options(name: str, text: str) -> dict[str, object]:
         raise ResultsError(
             f"table {name}: a {kind} table takes source= {'and ' + others if others else 'only'}"
             f"{'; not ' + ', '.join(unknown) if unknown else ''}."
+        )
+    if kind == "equivalence" and "pairs" not in words:
+        raise ResultsError(
+            f'table {name}: an equivalence table needs pairs="VARIANT ~ OTHER: LABEL; ...".'
         )
     if kind == "verdict" and not {"claims", "study"} & set(words):
         raise ResultsError(
@@ -278,6 +289,8 @@ def marked_table(options: dict[str, object], base: Path) -> str:
         if (study := options.pop("study", None)) is not None:
             claims += tuned_claims(read_study_csv(base / study))
         return header + verdict_table(runs, claims, **options)
+    if kind == "equivalence":
+        return header + equivalence_table(runs, str(options.pop("pairs")), **options)
     return header + null_table(runs, **options)
 
 

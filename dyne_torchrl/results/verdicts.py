@@ -25,6 +25,13 @@ from its numbers, applied in this order to the numbers as the table prints them 
   on fewer than :data:`MIN_SEEDS` seeds (in either part) always "cannot tell at this n": a
   percentile interval over 3 seeds is about their range, not a confidence interval.
 
+A claim that two variants are no different (Fig. 5: "iso and iso-enc seem no different";
+:func:`equivalence_table`) is judged on the paired difference of their scores over the seeds
+they share, against the same δ: **supported** when its interval lies inside (-δ, δ) (no
+difference as large as one redrawn decoder's noise), **not supported** when it excludes 0 and
+reaches past δ (they differ, by more than that noise), **cannot tell at this n** otherwise, and
+always below :data:`MIN_SEEDS` shared seeds.
+
 The table settles several claims at once; without Holm's correction one of 6-10 claims would
 pass rule 1 by chance far more often than 1 time in 20 when none holds. The family is every claim
 the table lists, fixed by the marker (and the study's claims, which join together once the study
@@ -72,6 +79,16 @@ SUPPORTED, NOT_SUPPORTED, CANNOT_TELL = "supported", "not supported", "cannot te
 
 
 @dataclass(frozen=True)
+class SameClaim:
+    """A claim of the seed that ``variant`` and ``other`` learn alike (Fig. 5: "iso and iso-enc
+    seem no different"); ``label`` says where the seed makes it."""
+
+    variant: str
+    other: str
+    label: str
+
+
+@dataclass(frozen=True)
 class Claim:
     """A claim of the seed: ``variant`` learns faster than the baseline; ``label`` says where
     the seed makes it (e.g. "Fig. 5, iso-enc at the paper's ν_e")."""
@@ -92,6 +109,23 @@ def parse_claims(text: str) -> list[Claim]:
         claims.append(Claim(variant.strip(), label.strip()))
     if not claims:
         raise ResultsError('claims: none given; write claims="VARIANT: LABEL; ...".')
+    return claims
+
+
+def parse_same_claims(text: str) -> list[SameClaim]:
+    """``"VARIANT ~ OTHER: LABEL; ..."`` (a marker's ``pairs=``) as claims of no difference."""
+    claims = []
+    for item in filter(str.strip, text.split(";")):
+        pair, colon, label = item.partition(": ")
+        variant, tilde, other = pair.partition(" ~ ")
+        if not (colon and tilde and variant.strip() and other.strip() and label.strip()):
+            raise ResultsError(
+                f"pairs: {item.strip()!r} is not 'VARIANT ~ OTHER: LABEL' (pairs are separated "
+                "by ';')."
+            )
+        claims.append(SameClaim(variant.strip(), other.strip(), label.strip()))
+    if not claims:
+        raise ResultsError('pairs: none given; write pairs="VARIANT ~ OTHER: LABEL; ...".')
     return claims
 
 
@@ -151,6 +185,20 @@ def versus_part(low: float, high: float, versus: str) -> tuple[str, str]:
     if _shown(high) <= 0:
         return NOT_SUPPORTED, f"not above {versus}"
     return CANNOT_TELL, f"interval vs {versus} holds 0"
+
+
+def same_part(low: float, high: float, margin: float | None) -> tuple[str, str]:
+    """The verdict on "no different" from the paired difference's interval and δ (the module's
+    rule, on the printed numbers)."""
+    low, high = _shown(low), _shown(high)
+    if margin is None:
+        return CANNOT_TELL, "no δ yet (the null needs 2 or more draws on some seed)"
+    bound = _shown(margin)
+    if -bound < low and high < bound:
+        return SUPPORTED, f"interval inside ±δ = ±{margin:.{DECIMALS}f}"
+    if (low > 0 or high < 0) and (high >= bound or low <= -bound):
+        return NOT_SUPPORTED, f"interval excludes 0 and reaches past ±δ = ±{margin:.{DECIMALS}f}"
+    return CANNOT_TELL, f"interval reaches ±δ = ±{margin:.{DECIMALS}f}"
 
 
 def combined(*words: str) -> str:
@@ -215,6 +263,16 @@ def _check_claims(claims: Sequence[Claim], runs: Sequence[Run], baseline: str, v
         raise ResultsError(f"versus: {versus} is a published run, which pairs with no seed.")
 
 
+def _judged_envs(runs: Sequence[Run], baseline: str, include_untrained: bool):
+    """``(env, null, scores by variant, δ)`` for each environment of ``runs`` (in their order)
+    where ``baseline`` has null draws: the environments a verdict can be given on."""
+    score = functools.partial(run_score, include_untrained=include_untrained)
+    for env in dict.fromkeys(run.env for run in runs):
+        null = null_scores(runs, env, baseline, score)
+        if has_redraws(null):
+            yield env, null, scores_by_variant(runs, env, score), decoder_noise_sd(null)
+
+
 def verdict_table(
     runs: Sequence[Run],
     claims: str | Sequence[Claim],
@@ -231,14 +289,9 @@ def verdict_table(
     if not claims:
         raise ResultsError("claims: none given (a study's claims need a complete trial of a kind).")
     _check_claims(claims, runs, baseline, versus)
-    score = functools.partial(run_score, include_untrained=include_untrained)
     lines, counts = [], set()
-    for env in dict.fromkeys(run.env for run in runs):
-        null = null_scores(runs, env, baseline, score)
-        if not has_redraws(null):
-            continue
-        draws, scores = draw_lists(null), scores_by_variant(runs, env, score)
-        margin = decoder_noise_sd(null)
+    for env, null, scores, margin in _judged_envs(runs, baseline, include_untrained):
+        draws = draw_lists(null)
         paired = paired_difference(scores, versus, seed, reps) if versus else {}
         head = ["claim", "variant", "n", "effect vs null", "p above", "Holm p"]
         head += [f"Δ vs {versus}"] if versus else []
@@ -299,5 +352,61 @@ def verdict_table(
         "δ is estimated from the null's draws; percentile "
         "intervals at so few seeds are narrower than confidence intervals. "
         + few_seeds_caveat(counts, "each interval", "the effect")
+    )
+    return "\n".join([caption.rstrip(), *lines]) + "\n"
+
+
+def equivalence_table(
+    runs: Sequence[Run],
+    pairs: str | Sequence[SameClaim],
+    baseline: str = "DynE-TD3",
+    seed: int = 0,
+    reps: int = REPS,
+    include_untrained: bool = False,
+) -> str:
+    """Markdown tables per environment with null draws of ``baseline``: one row per claim that
+    two variants learn alike, their paired score difference over shared seeds and the verdict
+    against δ, ``baseline``'s decoder noise (the module's rule)."""
+    pairs = parse_same_claims(pairs) if isinstance(pairs, str) else list(pairs)
+    if not pairs:
+        raise ResultsError("pairs: none given.")
+    published = published_variants(runs)
+    for pair in pairs:
+        if pair.variant == pair.other:
+            raise ResultsError(f"pairs: {pair.variant} ~ {pair.other} names one variant twice.")
+        if {pair.variant, pair.other} & published:
+            raise ResultsError(f"pairs: {pair.label} names a published run, which pairs with none.")
+    lines, counts = [], set()
+    for env, _, scores, margin in _judged_envs(runs, baseline, include_untrained):
+        lines += ["", f"### {env_title(env)}", ""]
+        lines += ["| claim | variants | n | Δ score (paired) | verdict |", "|---|---|---|---|---|"]
+        for pair in pairs:
+            both = {v: scores[v] for v in (pair.variant, pair.other) if v in scores}
+            difference = paired_difference(both, pair.other, seed, reps).get(pair.variant)
+            names = f"{pair.variant} − {pair.other}"
+            if difference is None:
+                why = "no runs yet" if len(both) < 2 else "no seed the two share yet"
+                lines.append(f"| {pair.label} | {names} | 0 | - | {why} |")
+                continue
+            mean, low, high, n = difference
+            word, reason = same_part(low, high, margin)
+            if n < MIN_SEEDS:
+                word, reason = CANNOT_TELL, f"{reason}; {n} < {MIN_SEEDS} seeds"
+            counts.add(n)
+            cell = f"{mean:+.2f} [{low:+.2f}, {high:+.2f}]"
+            lines.append(f"| {pair.label} | {names} | {n} | {cell} | **{word}**: {reason} |")
+        delta = "not yet measured" if margin is None else f"{margin:.{DECIMALS}f}"
+        lines += ["", f"δ ({baseline}'s decoder noise, as in the verdict table) = {delta}."]
+    if not lines:
+        return ""
+    caption = (
+        f"{score_description(include_untrained)}. A claim: the two variants learn alike. "
+        f"Δ score: mean over the seeds they share of the first's score minus the second's, "
+        f"{CONFIDENCE:.0%} percentile-bootstrap interval over those seeds ({reps} resamples). "
+        "Verdict (dyne_torchrl.results.verdicts), on the printed numbers: supported when the "
+        "interval lies inside (-δ, δ), δ = one run's score SD under decoder noise alone; not "
+        "supported when it excludes 0 and reaches past δ; otherwise cannot tell at this n, and "
+        f"always below {MIN_SEEDS} shared seeds. "
+        + few_seeds_caveat(counts, "each interval", "the difference")
     )
     return "\n".join([caption.rstrip(), *lines]) + "\n"

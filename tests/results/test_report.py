@@ -22,7 +22,7 @@ from dyne_torchrl.results.report import (
 from dyne_torchrl.results.runs import find_runs, shifted, write_curves
 from dyne_torchrl.results.study import Trial, study_summary, write_study_csv
 from dyne_torchrl.results.variants import ResultsError
-from dyne_torchrl.results.verdicts import Claim, verdict_table
+from dyne_torchrl.results.verdicts import Claim, equivalence_table, verdict_table
 
 ROOT = Path(__file__).resolve().parents[2]
 REPS = 200
@@ -121,6 +121,18 @@ def test_a_study_table_and_its_tuned_claims(doc):
     assert f"(code revision aa6f8c3).\n\n{verdicts}\n<!-- /table:v -->" in text
 
 
+def test_an_equivalence_table_is_made_from_its_marker(doc):
+    root, path = doc
+    path.write_text(
+        f"<!-- table:e kind=equivalence source=curves/v.csv reps={REPS} "
+        '"pairs=iso-TD3 ~ DynE-TD3: Fig. 5" -->\n<!-- /table:e -->\n'
+    )
+    update_tables([path])
+    table = equivalence_table(find_runs([root / "runs"]), "iso-TD3 ~ DynE-TD3: Fig. 5", reps=REPS)
+    assert "| Fig. 5 | iso-TD3 − DynE-TD3 | 3 |" in table  # 3 seeds: cannot tell
+    assert f"(code revision aa6f8c3).\n\n{table}\n<!-- /table:e -->" in path.read_text()
+
+
 @pytest.mark.parametrize(
     ("options", "message"),
     [
@@ -130,6 +142,8 @@ def test_a_study_table_and_its_tuned_claims(doc):
         ("kind=null source=a.csv include_baseline=yes", "expected true or false"),
         ("kind=curves source=a.csv steps=1k", "could not convert"),
         ("kind=verdict source=a.csv", "a verdict table needs claims="),
+        ("kind=equivalence source=a.csv", "an equivalence table needs pairs="),
+        ("kind=equivalence source=a.csv claims=x", "not claims"),
         ("kind=study source=a.csv claims=x", "a study table takes source= and top; not claims"),
         ("kind=verdict source=a.csv claims=x include_baseline=true", "not include_baseline"),
     ],

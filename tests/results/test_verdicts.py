@@ -19,10 +19,14 @@ from dyne_torchrl.results.verdicts import (
     NOT_SUPPORTED,
     SUPPORTED,
     Claim,
+    SameClaim,
     combined,
+    equivalence_table,
     holm_adjusted,
     null_part,
     parse_claims,
+    parse_same_claims,
+    same_part,
     tuned_claims,
     verdict_table,
     versus_part,
@@ -171,6 +175,58 @@ def test_the_verdict_table(claim_sweep):
     # Without a null there is nothing to judge against.
     plain = [run for run in claim_sweep if run.variant != "DynE-TD3 (null)"]
     assert verdict_table(plain, claims, reps=100) == ""
+
+
+def test_no_difference_follows_its_rule_on_the_printed_numbers():
+    margin = 0.5
+    assert same_part(-0.3, 0.3, margin) == (SUPPORTED, "interval inside ±δ = ±0.50")
+    assert same_part(0.1, 0.3, margin)[0] == SUPPORTED  # apart from 0, by less than δ
+    word, reason = same_part(0.2, 0.8, margin)
+    assert word == NOT_SUPPORTED and reason.startswith("interval excludes 0")
+    assert same_part(-0.9, -0.6, margin)[0] == NOT_SUPPORTED
+    assert same_part(0.1, 0.5, margin)[0] == NOT_SUPPORTED  # reaches δ itself, apart from 0
+    assert same_part(-0.2, 0.8, margin) == (CANNOT_TELL, "interval reaches ±δ = ±0.50")
+    assert same_part(-0.499, 0.2, margin)[0] == CANNOT_TELL  # -0.499 prints as -0.50
+    assert same_part(-0.1, 0.1, None)[0] == CANNOT_TELL
+
+
+def test_claims_of_no_difference_are_read_from_a_marker():
+    assert parse_same_claims("iso-enc-TD3 ~ iso-TD3: Fig. 5; a ~ b: c") == [
+        SameClaim("iso-enc-TD3", "iso-TD3", "Fig. 5"),
+        SameClaim("a", "b", "c"),
+    ]
+    for bad in ("iso-enc-TD3 iso-TD3: Fig. 5", "iso-enc-TD3 ~ iso-TD3", " ~ iso-TD3: x"):
+        with pytest.raises(ResultsError, match="is not 'VARIANT ~ OTHER: LABEL'"):
+            parse_same_claims(bad)
+    with pytest.raises(ResultsError, match="none given"):
+        parse_same_claims(";")
+
+
+def test_the_equivalence_table(claim_sweep):
+    pairs = (
+        "iso-log-TD3 ~ DynE-TD3: on the null; iso-TD3 ~ iso-log-TD3: 3 apart; "
+        "iso-TD3 ~ iso-harmonic-TD3: two seeds; iso-TD3 (ν_d=0.01) ~ iso-TD3: not run; "
+        "iso-enc-TD3 ~ iso-TD3: other seeds"
+    )
+    table = equivalence_table(claim_sweep, pairs, reps=500)
+    rows = {line.split(" | ")[0][2:]: line.split(" | ") for line in table.splitlines()
+            if line.startswith("| ") and " | " in line}  # fmt: skip
+    # iso-log - DynE-TD3 = ±0.05 alternating over 6 seeds: mean 0, inside ±δ = ±0.40.
+    same = rows["on the null"]
+    assert same[1] == "iso-log-TD3 − DynE-TD3" and same[2] == "6"
+    assert same[3].startswith("+0.00 [") and same[4].startswith("**supported**: interval inside")
+    # iso - iso-log = 3 -/+ 0.05: apart, far past δ.
+    apart = rows["3 apart"]
+    assert apart[3].startswith("+3.00 [") and apart[4].startswith("**not supported**")
+    two = rows["two seeds"]
+    assert two[2] == "2" and two[4].startswith(f"**{CANNOT_TELL}**") and "2 < 5 seeds" in two[4]
+    assert rows["not run"][2:] == ["0", "-", "no runs yet |"]
+    assert rows["other seeds"][2:] == ["0", "-", "no seed the two share yet |"]
+    assert "= 0.40." in table and "inside (-δ, δ)" in table
+    plain = [run for run in claim_sweep if run.variant != "DynE-TD3 (null)"]
+    assert equivalence_table(plain, pairs, reps=100) == ""  # no null, no δ
+    with pytest.raises(ResultsError, match="names one variant twice"):
+        equivalence_table(claim_sweep, "iso-TD3 ~ iso-TD3: x", reps=10)
 
 
 @pytest.mark.parametrize(
