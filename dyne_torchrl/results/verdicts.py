@@ -28,9 +28,12 @@ from its numbers, applied in this order to the numbers as the table prints them 
 A claim that two variants are no different (Fig. 5: "iso and iso-enc seem no different";
 :func:`equivalence_table`) is judged on the paired difference of their scores over the seeds
 they share, against the same δ: **supported** when its interval lies inside (-δ, δ) (no
-difference as large as one redrawn decoder's noise), **not supported** when it excludes 0 and
-reaches past δ (they differ, by more than that noise), **cannot tell at this n** otherwise, and
-always below :data:`MIN_SEEDS` shared seeds.
+difference as large as one redrawn decoder's noise), **not supported** when it lies at or beyond
+δ on one side (the runs exclude a difference smaller than that noise: the mirror of rule 2),
+**cannot tell at this n** otherwise, and always below :data:`MIN_SEEDS` shared seeds. δ is the
+margin, not the noise of the difference: each seed's difference of two single runs carries about
+√2 δ of decoder noise alone (more where a variant also trains its own encoder, as iso-enc does),
+so at 5-10 seeds an interval inside ±δ needs a mean difference well under δ.
 
 The table settles several claims at once; without Holm's correction one of 6-10 claims would
 pass rule 1 by chance far more often than 1 time in 20 when none holds. The family is every claim
@@ -50,13 +53,14 @@ to meet than their words suggest: read the verdicts with their n.
 from __future__ import annotations
 
 import functools
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 from dyne_torchrl.config.naming import null_variant
 from dyne_torchrl.results.aggregates import CONFIDENCE, REPS, paired_difference
 from dyne_torchrl.results.curve_table import few_seeds_caveat
 from dyne_torchrl.results.decoder_null import (
+    Null,
     NullComparison,
     compare_with_null,
     decoder_noise_sd,
@@ -196,9 +200,12 @@ def same_part(low: float, high: float, margin: float | None) -> tuple[str, str]:
     bound = _shown(margin)
     if -bound < low and high < bound:
         return SUPPORTED, f"interval inside ±δ = ±{margin:.{DECIMALS}f}"
-    if (low > 0 or high < 0) and (high >= bound or low <= -bound):
-        return NOT_SUPPORTED, f"interval excludes 0 and reaches past ±δ = ±{margin:.{DECIMALS}f}"
-    return CANNOT_TELL, f"interval reaches ±δ = ±{margin:.{DECIMALS}f}"
+    if low >= bound or high <= -bound:
+        return NOT_SUPPORTED, f"interval at or beyond ±δ = ±{margin:.{DECIMALS}f}: they differ"
+    return (
+        CANNOT_TELL,
+        f"interval reaches ±δ = ±{margin:.{DECIMALS}f} and holds smaller differences",
+    )
 
 
 def combined(*words: str) -> str:
@@ -263,7 +270,9 @@ def _check_claims(claims: Sequence[Claim], runs: Sequence[Run], baseline: str, v
         raise ResultsError(f"versus: {versus} is a published run, which pairs with no seed.")
 
 
-def _judged_envs(runs: Sequence[Run], baseline: str, include_untrained: bool):
+def _judged_envs(
+    runs: Sequence[Run], baseline: str, include_untrained: bool
+) -> Iterator[tuple[str, Null, dict[str, dict[int, float]], float | None]]:
     """``(env, null, scores by variant, δ)`` for each environment of ``runs`` (in their order)
     where ``baseline`` has null draws: the environments a verdict can be given on."""
     score = functools.partial(run_score, include_untrained=include_untrained)
@@ -374,8 +383,11 @@ def equivalence_table(
     for pair in pairs:
         if pair.variant == pair.other:
             raise ResultsError(f"pairs: {pair.variant} ~ {pair.other} names one variant twice.")
-        if {pair.variant, pair.other} & published:
-            raise ResultsError(f"pairs: {pair.label} names a published run, which pairs with none.")
+        for name in (pair.variant, pair.other):
+            if name == null_variant(baseline):  # a mean of draws, against one run's δ
+                raise ResultsError(f"pairs: {name} is the null itself; name {baseline} instead.")
+            if name in published:
+                raise ResultsError(f"pairs: {name} is a published run, which pairs with no seed.")
     lines, counts = [], set()
     for env, _, scores, margin in _judged_envs(runs, baseline, include_untrained):
         lines += ["", f"### {env_title(env)}", ""]
@@ -385,7 +397,8 @@ def equivalence_table(
             difference = paired_difference(both, pair.other, seed, reps).get(pair.variant)
             names = f"{pair.variant} − {pair.other}"
             if difference is None:
-                why = "no runs yet" if len(both) < 2 else "no seed the two share yet"
+                missing = [v for v in (pair.variant, pair.other) if v not in both]
+                why = f"no runs of {' or '.join(missing)} yet" if missing else "no shared seed yet"
                 lines.append(f"| {pair.label} | {names} | 0 | - | {why} |")
                 continue
             mean, low, high, n = difference
@@ -405,8 +418,12 @@ def equivalence_table(
         f"{CONFIDENCE:.0%} percentile-bootstrap interval over those seeds ({reps} resamples). "
         "Verdict (dyne_torchrl.results.verdicts), on the printed numbers: supported when the "
         "interval lies inside (-δ, δ), δ = one run's score SD under decoder noise alone; not "
-        "supported when it excludes 0 and reaches past δ; otherwise cannot tell at this n, and "
-        f"always below {MIN_SEEDS} shared seeds. "
+        "supported when it lies at or beyond ±δ on one side (the runs exclude a difference "
+        "smaller than δ); otherwise cannot tell at this n, and always below "
+        f"{MIN_SEEDS} shared seeds. δ is the margin, not the noise of the difference: each "
+        "seed's difference of two single runs carries about √2 δ of decoder noise alone, more "
+        "for a variant that trains its own encoder (iso-enc), so at 5-10 seeds an interval "
+        "inside ±δ needs a mean difference well under δ. "
         + few_seeds_caveat(counts, "each interval", "the difference")
     )
     return "\n".join([caption.rstrip(), *lines]) + "\n"

@@ -129,7 +129,7 @@ def test_an_equivalence_table_is_made_from_its_marker(doc):
     )
     update_tables([path])
     table = equivalence_table(find_runs([root / "runs"]), "iso-TD3 ~ DynE-TD3: Fig. 5", reps=REPS)
-    assert "| Fig. 5 | iso-TD3 − DynE-TD3 | 3 |" in table  # 3 seeds: cannot tell
+    assert "| Fig. 5 | iso-TD3 − DynE-TD3 | 3 |" in table and "3 < 5 seeds" in table
     assert f"(code revision aa6f8c3).\n\n{table}\n<!-- /table:e -->" in path.read_text()
 
 

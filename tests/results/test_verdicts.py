@@ -181,12 +181,20 @@ def test_no_difference_follows_its_rule_on_the_printed_numbers():
     margin = 0.5
     assert same_part(-0.3, 0.3, margin) == (SUPPORTED, "interval inside ±δ = ±0.50")
     assert same_part(0.1, 0.3, margin)[0] == SUPPORTED  # apart from 0, by less than δ
+    # Not supported: the runs exclude every difference smaller than δ, on either side.
+    word, reason = same_part(0.6, 0.9, margin)
+    assert word == NOT_SUPPORTED and reason == "interval at or beyond ±δ = ±0.50: they differ"
+    assert same_part(-0.9, -0.5, margin)[0] == NOT_SUPPORTED  # at -δ itself
+    assert same_part(0.496, 0.9, margin)[0] == NOT_SUPPORTED  # 0.496 prints as δ's 0.50
+    # Apart from 0 but holding differences under δ: not a difference of δ or more, not alike.
     word, reason = same_part(0.2, 0.8, margin)
-    assert word == NOT_SUPPORTED and reason.startswith("interval excludes 0")
-    assert same_part(-0.9, -0.6, margin)[0] == NOT_SUPPORTED
-    assert same_part(0.1, 0.5, margin)[0] == NOT_SUPPORTED  # reaches δ itself, apart from 0
-    assert same_part(-0.2, 0.8, margin) == (CANNOT_TELL, "interval reaches ±δ = ±0.50")
+    assert word == CANNOT_TELL and reason.endswith("and holds smaller differences")
+    assert same_part(-0.6, -0.1, margin)[0] == CANNOT_TELL
+    assert same_part(0.1, 0.5, margin)[0] == CANNOT_TELL  # reaches δ itself
+    assert same_part(-0.5, -0.1, margin)[0] == CANNOT_TELL  # and -δ itself
+    assert same_part(-0.2, 0.8, margin)[0] == CANNOT_TELL
     assert same_part(-0.499, 0.2, margin)[0] == CANNOT_TELL  # -0.499 prints as -0.50
+    assert same_part(-0.1, 0.5, 0.504)[0] == CANNOT_TELL  # δ prints as 0.50 too
     assert same_part(-0.1, 0.1, None)[0] == CANNOT_TELL
 
 
@@ -215,18 +223,26 @@ def test_the_equivalence_table(claim_sweep):
     same = rows["on the null"]
     assert same[1] == "iso-log-TD3 − DynE-TD3" and same[2] == "6"
     assert same[3].startswith("+0.00 [") and same[4].startswith("**supported**: interval inside")
-    # iso - iso-log = 3 -/+ 0.05: apart, far past δ.
+    # iso - iso-log = 3 -/+ 0.05: apart, far beyond δ.
     apart = rows["3 apart"]
     assert apart[3].startswith("+3.00 [") and apart[4].startswith("**not supported**")
     two = rows["two seeds"]
     assert two[2] == "2" and two[4].startswith(f"**{CANNOT_TELL}**") and "2 < 5 seeds" in two[4]
-    assert rows["not run"][2:] == ["0", "-", "no runs yet |"]
-    assert rows["other seeds"][2:] == ["0", "-", "no seed the two share yet |"]
+    assert rows["not run"][2:] == ["0", "-", "no runs of iso-TD3 (ν_d=0.01) yet |"]
+    assert rows["other seeds"][2:] == ["0", "-", "no shared seed yet |"]
     assert "= 0.40." in table and "inside (-δ, δ)" in table
     plain = [run for run in claim_sweep if run.variant != "DynE-TD3 (null)"]
     assert equivalence_table(plain, pairs, reps=100) == ""  # no null, no δ
     with pytest.raises(ResultsError, match="names one variant twice"):
         equivalence_table(claim_sweep, "iso-TD3 ~ iso-TD3: x", reps=10)
+    with pytest.raises(
+        ResultsError, match=re.escape("DynE-TD3 (null) is the null itself; name DynE-TD3")
+    ):
+        equivalence_table(claim_sweep, "iso-TD3 ~ DynE-TD3 (null): x", reps=10)
+    published = Run(Path("p.csv"), "reacher_vertical", "TD3 paper (v1)", 0, np.array([0, 1000]),
+                    np.array([0.0, 1.0]), revision=PUBLISHED)  # fmt: skip
+    with pytest.raises(ResultsError, match=re.escape("TD3 paper (v1) is a published run")):
+        equivalence_table([*claim_sweep, published], "TD3 paper (v1) ~ iso-TD3: x", reps=10)
 
 
 @pytest.mark.parametrize(
