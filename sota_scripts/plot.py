@@ -27,7 +27,8 @@ curves file (one row per run and evaluation step), the source of the tables in `
 (``sota_scripts/tables.py``), with the code revision each run's checkpoint records
 (``--revision`` names the runs that record none, or is the short name of what they record).
 ``--geometry FILE`` writes the geometry of the decoder each DynE run used (from the
-artifact its log names: :mod:`dyne_torchrl.results.run_geometry`). ``--finished`` leaves out (and
+artifact its log names) and of the encoder that decoder was trained on
+(:mod:`dyne_torchrl.results.run_geometry`). ``--finished`` leaves out (and
 names) the runs short of their ``total_steps``, so that a sweep in progress exports and plots
 its finished runs only.
 """
@@ -109,7 +110,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--geometry",
         type=Path,
-        help="also write the geometry of the decoder each DynE run used to this CSV",
+        help="also write the geometry of each DynE run's decoder (and its encoder) to this CSV",
     )
     parser.add_argument(
         "--finished",

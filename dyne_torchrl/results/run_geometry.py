@@ -10,6 +10,12 @@ and marked ``kind=geometry`` tables (:mod:`dyne_torchrl.results.report`) show th
 beside its curves: what each variant's regularizer did to the map it learnt through. The artifact's
 files are checked against its manifest's checksums before its figures are read.
 
+Beside the decoder's, a row keeps the geometry of the encoder that decoder was trained on
+(``encoder/*``: eq. 11-13 and the condition number of the encoder mean on the data's windows, as
+the encoder artifact records them): what iso-enc (``iso.target=both``) did to the map the latents
+come from. That encoder is the artifact of the key the decoder's own key holds, found by
+:func:`dyne_torchrl.cache.artifact_path`, not by the run's log.
+
 A null draw (``embedding.decoder_seed`` at ν = 0) records no move; its |Δa| is measured here,
 against its seed's own DynE-TD3 decoder on the same box sample
 (:func:`~dyne_torchrl.embedding.diagnostics.box_sample`): how far redrawing the decoder alone
@@ -33,7 +39,7 @@ from pathlib import Path
 import numpy as np
 from omegaconf import OmegaConf
 
-from dyne_torchrl.cache import MANIFEST, ArtifactError, verify_checksums
+from dyne_torchrl.cache import MANIFEST, ArtifactError, artifact_path, verify_checksums
 from dyne_torchrl.checkpoint import atomic_file
 from dyne_torchrl.embedding.artifact import GEOMETRY
 from dyne_torchrl.results.runs import (
@@ -61,8 +67,26 @@ FIGURES = (
     "delta_action_mean",
     "delta_action_max",
 )
-#: A geometry file's columns: the run, its decoder artifact, then :data:`FIGURES`.
-COLUMNS = ("env", "variant", "seed", "decoder_seed", "revision", "artifact", *FIGURES)
+#: The encoder figures a geometry file keeps (an encoder's ``geometry.json`` keys, prefixed).
+ENCODER_FIGURES = (
+    "encoder/data/iso",
+    "encoder/data/log",
+    "encoder/data/harmonic",
+    "encoder/data/cond_median",
+)
+#: A geometry file's columns: the run, its decoder artifact, :data:`FIGURES`, then the encoder
+#: artifact the decoder was trained on and :data:`ENCODER_FIGURES`.
+COLUMNS = (
+    "env",
+    "variant",
+    "seed",
+    "decoder_seed",
+    "revision",
+    "artifact",
+    *FIGURES,
+    "encoder_artifact",
+    *ENCODER_FIGURES,
+)
 #: Headings of the figures in a table.
 HEADINGS = {
     "data/iso": "iso distortion, data (eq. 11)",
@@ -77,6 +101,10 @@ HEADINGS = {
     "action_norm": "action norm",
     "delta_action_mean": "mean \\|Δa\\| vs ν = 0",
     "delta_action_max": "max \\|Δa\\| vs ν = 0",
+    "encoder/data/iso": "encoder iso distortion, data (eq. 11)",
+    "encoder/data/log": "encoder iso-log, data (eq. 12)",
+    "encoder/data/harmonic": "encoder Tr M, data (eq. 13; 2 = co-isometry)",
+    "encoder/data/cond_median": "encoder cond. median, data",
 }
 #: The figures a table shows unless told otherwise.
 DEFAULT_FIGURES = (
@@ -144,19 +172,51 @@ def decoder_artifact(run: Run) -> Path | None:
     return matching[0]
 
 
-def decoder_figures(artifact: Path) -> dict[str, float]:
-    """The decoder's recorded geometry, after its files are checked against its manifest."""
+def _recorded_geometry(artifact: Path, what: str) -> dict[str, object]:
+    """An artifact's ``geometry.json`` after its files are checked against its manifest ({} for
+    an artifact made before artifacts recorded their geometry)."""
     try:
         manifest = json.loads((artifact / MANIFEST).read_text())
         verify_checksums(artifact, manifest)
-        geometry = json.loads((artifact / GEOMETRY).read_text())
+        file = artifact / GEOMETRY
+        return json.loads(file.read_text()) if file.exists() else {}
     except (OSError, ValueError, ArtifactError) as err:
         raise ResultsError(
-            f"Cannot read the geometry of the decoder artifact {artifact} ({err}): the artifact "
-            "a run's log names is missing or changed; restore it at that path, or leave "
-            "--geometry out."
+            f"Cannot read the geometry of the {what} artifact {artifact} ({err}): the artifact "
+            "a run used is missing or changed; restore it at that path, or leave --geometry out."
         ) from err
+
+
+def decoder_figures(artifact: Path) -> dict[str, float]:
+    """The decoder's recorded geometry, after its files are checked against its manifest."""
+    geometry = _recorded_geometry(artifact, "decoder")
     return {name: float(geometry.get(name, math.nan)) for name in FIGURES}
+
+
+def encoder_artifact(decoder: Path) -> Path | None:
+    """The encoder artifact the decoder was trained on: the one of the encoder key its own key
+    holds, in the same cache; None for a decoder without one (SA-DynE's, from pixels, trains
+    on a model whose geometry is not recorded). An encoder missing from the cache is an error:
+    its figures would be lost without a word."""
+    key = json.loads((decoder / MANIFEST).read_text())["key"]
+    if "encoder" not in key:
+        return None
+    path = artifact_path(decoder.parent, "encoder", key["encoder"])
+    if not path.is_dir():
+        raise ResultsError(
+            f"The decoder artifact {decoder} was trained on the encoder {path.name}, which is not "
+            f"in {decoder.parent}: restore it there, or leave --geometry out."
+        )
+    return path
+
+
+def encoder_figures(artifact: Path | None) -> dict[str, float]:
+    """:data:`ENCODER_FIGURES` of an encoder artifact (checked), NaN without one."""
+    geometry = {} if artifact is None else _recorded_geometry(artifact, "encoder")
+    return {
+        name: float(geometry.get(name.removeprefix("encoder/"), math.nan))
+        for name in ENCODER_FIGURES
+    }
 
 
 def _load_decoder(artifact: Path):
@@ -245,10 +305,13 @@ def write_geometry(
             figures["delta_action_mean"], figures["delta_action_max"] = redraw_delta(
                 artifact, reference
             )
+        encoder = encoder_artifact(artifact)
         draw = "" if run.decoder_seed is None else run.decoder_seed
         rows.append(
             [run.env, run.variant, run.seed, draw, written_revision(run, revision), artifact.name]
             + [figures[name] for name in FIGURES]
+            + ["" if encoder is None else encoder.name]
+            + list(encoder_figures(encoder).values())
         )
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -267,7 +330,10 @@ def read_geometry(path: str | os.PathLike) -> list[dict[str, object]]:
             {
                 **row,
                 "seed": int(row["seed"]),
-                **{name: float(row[name]) if row[name] else math.nan for name in FIGURES},
+                **{
+                    name: float(row[name]) if row[name] else math.nan
+                    for name in (*FIGURES, *ENCODER_FIGURES)
+                },
             }
             for row in rows
         ]
@@ -287,17 +353,26 @@ def geometry_table(
     rows: Sequence[dict[str, object]], figures: Sequence[str] = DEFAULT_FIGURES
 ) -> str:
     """Per environment, one row per variant: each figure's mean over its decoders [min, max]."""
-    unknown = sorted(set(figures) - set(FIGURES))
+    known = (*FIGURES, *ENCODER_FIGURES)
+    unknown = sorted(set(figures) - set(known))
     if unknown:
-        raise ResultsError(f"Unknown geometry figures {unknown}; choose from {list(FIGURES)}.")
-    lines = [
+        raise ResultsError(f"Unknown geometry figures {unknown}; choose from {list(known)}.")
+    caption = (
         "The decoder each variant's runs acted through (its artifact's geometry.json): mean over "
         "the runs' decoders [min, max]; data = the encoder's latents of the dataset, box = "
         "uniform over the latent box [-max_e, max_e]^d; actor's box = the box the run's actor "
         "acts in (that one, or the data's quantile box of agent.latent_box=quantile); |Δa| = mean "
-        "or max |d(w) - d_0(w)| over the box against the same seed's ν = 0 decoder (a null draw: "
-        "against its seed's own DynE-TD3 decoder), actions in [-1, 1]."
-    ]
+        "or max |d(w) - d_0(w)| over the box against the seed's ν_d = 0 decoder on the same "
+        "encoder (for iso-enc, its own regularized one; a null draw: against its seed's own "
+        "DynE-TD3 decoder), actions in [-1, 1]."
+    )
+    if set(figures) & set(ENCODER_FIGURES):
+        caption += (
+            " encoder = the encoder mean that decoder was trained on (its artifact's "
+            "geometry.json), on the dataset's action windows, in raw latents; its pullback M is "
+            "J J^T (a co-isometry: M = I, Tr M = d)."
+        )
+    lines = [caption]
     for env in dict.fromkeys(str(row["env"]) for row in rows):
         mine = [row for row in rows if row["env"] == env]
         variants = sorted(dict.fromkeys(str(row["variant"]) for row in mine), key=variant_sort_key)

@@ -7,9 +7,10 @@ import math
 import pytest
 from run_dirs import write_run
 
-from dyne_torchrl.cache import MANIFEST, file_checksums
+from dyne_torchrl.cache import MANIFEST, artifact_path, file_checksums
 from dyne_torchrl.results.report import regenerate
 from dyne_torchrl.results.run_geometry import (
+    ENCODER_FIGURES,
     FIGURES,
     actor_box_figures,
     decoder_artifact,
@@ -21,16 +22,31 @@ from dyne_torchrl.results.run_geometry import (
 from dyne_torchrl.results.runs import find_runs
 from dyne_torchrl.results.variants import ResultsError
 
+#: The key of the encoder the fixtures' decoders are trained on (its parts need not be real).
+ENCODER_KEY = {"format": 1, "seed": 0, "iso": None}
 
-def manifest_key(kind=None, nu_d=None, decoder_seed=None):
-    """The parts of a decoder artifact's key that say which decoder it is."""
+
+def manifest_key(kind=None, nu_d=None, decoder_seed=None, encoder=ENCODER_KEY):
+    """The parts of a decoder artifact's key that say which decoder it is, and its encoder's."""
     iso = None if kind is None else {"kind": kind, "decoder_coeff": nu_d, "sampling": "data"}
     decoder = {"hidden": 400} | ({} if decoder_seed is None else {"decoder_seed": decoder_seed})
-    return {"decoder": decoder, "encoder": {}, "format": 1, "iso": iso}
+    return {"decoder": decoder, "encoder": encoder, "format": 1, "iso": iso}
+
+
+def encoder(cache, key=ENCODER_KEY, iso=13.9):
+    """The encoder artifact of ``key`` (where the cache would put it), its data/iso ``iso``."""
+    path = artifact_path(cache, "encoder", key)
+    if not path.exists():
+        path.mkdir(parents=True)
+        figures = {"data/iso": iso, "data/log": 3.3, "data/harmonic": 7.2, "data/cond_median": 1.2}
+        (path / "geometry.json").write_text(json.dumps(figures | {"box/iso": 99.0}))
+        (path / MANIFEST).write_text(json.dumps({"files": file_checksums(path), "key": key}))
+    return path
 
 
 def artifact(cache, name, iso, key=None):
-    """A decoder artifact with a manifest (its key, checksums) and a geometry.json."""
+    """A decoder artifact with a manifest (its key, checksums) and a geometry.json, and the
+    encoder artifact of its key."""
     path = cache / name
     path.mkdir(parents=True)
     figures = dict.fromkeys(FIGURES, 1.0) | {"data/iso": iso}
@@ -38,6 +54,7 @@ def artifact(cache, name, iso, key=None):
     (path / "geometry.json").write_text(json.dumps(figures))
     manifest = {"files": file_checksums(path), "key": key or manifest_key()}
     (path / MANIFEST).write_text(json.dumps(manifest))
+    encoder(cache, manifest["key"]["encoder"])
     return path
 
 
@@ -95,6 +112,46 @@ def test_the_geometry_file_holds_each_dyne_run_and_reads_back(geometry_sweep):
     marked = "<!-- table:g kind=geometry source=geo.csv figures=data/iso -->\n<!-- /table:g -->\n"
     new = regenerate(marked, path.parent)
     assert "From geo.csv: 3 decoders." in new and "| DynE-TD3 | 2 | 0.5 [0.4, 0.6] |" in new
+    assert "encoder mean" not in new  # the encoder's caption only beside its figures
+
+
+def test_each_row_holds_the_encoder_its_decoder_was_trained_on(tmp_path):
+    cache, sweep = tmp_path / "cache", tmp_path / "sweep"
+    enc_key = ENCODER_KEY | {"iso": {"kind": "iso", "encoder_coeff": 0.01, "sampling": "data"}}
+    regularized = encoder(cache, enc_key, iso=4.1)  # an iso-enc encoder: another key
+    plain = write_run(sweep, "reacher_vertical", "dyne_td3", 0, [-50.0, -12.0])
+    log_decoder(plain, artifact(cache, "decoder-0", 0.4))
+    both = write_run(sweep, "reacher_vertical", "dyne_td3", 0, [-50.0, -11.0], kind="iso",
+                     coeffs={"decoder_coeff": 1e-4})  # fmt: skip
+    key = manifest_key("iso", 1e-4, encoder=enc_key)
+    log_decoder(both, artifact(cache, "decoder-enc", 0.5, key))
+    rows = read_geometry(write_geometry(find_runs([sweep]), tmp_path / "geo.csv", "abc"))
+    by_artifact = {row["artifact"]: row for row in rows}
+    assert by_artifact["decoder-0"]["encoder_artifact"] == encoder(cache).name
+    assert by_artifact["decoder-enc"]["encoder_artifact"] == regularized.name
+    assert by_artifact["decoder-enc"]["encoder/data/iso"] == 4.1
+    assert by_artifact["decoder-0"]["encoder/data/iso"] == 13.9
+    assert [by_artifact["decoder-0"][name] for name in ENCODER_FIGURES] == [13.9, 3.3, 7.2, 1.2]
+    table = geometry_table(rows, ["encoder/data/iso", "data/iso"])
+    assert "| DynE-TD3 | 1 | 13.9 | 0.4 |" in table
+    assert "| iso-TD3 | 1 | 4.1 | 0.5 |" in table
+    assert "encoder iso distortion, data (eq. 11)" in table and "J J^T" in table
+
+
+def test_an_encoder_missing_or_changed_is_named_before_the_file_is_written(tmp_path):
+    cache, sweep = tmp_path / "cache", tmp_path / "sweep"
+    log_decoder(write_run(sweep, "reacher_vertical", "dyne_td3", 0, [-50.0, -12.0]),
+                artifact(cache, "decoder-0", 0.4))  # fmt: skip
+    runs = find_runs([sweep])
+    (encoder(cache) / "geometry.json").write_text('{"data/iso": 0.0}')
+    with pytest.raises(ResultsError, match=r"encoder artifact .*does not match its recorded"):
+        write_geometry(runs, tmp_path / "geo.csv", "abc")
+    for file in encoder(cache).iterdir():
+        file.unlink()
+    encoder(cache).rmdir()
+    with pytest.raises(ResultsError, match=r"trained on the encoder encoder-\w+, which is not"):
+        write_geometry(runs, tmp_path / "geo.csv", "abc")
+    assert not (tmp_path / "geo.csv").exists()
 
 
 def test_a_changed_artifact_or_a_run_without_its_log_is_named(geometry_sweep):
@@ -139,6 +196,7 @@ def decoder_artifact_with_weights(cache, name, seed):
         "key": manifest_key(decoder_seed=seed or None),
     }
     (path / MANIFEST).write_text(json.dumps(manifest))
+    encoder(cache)
     return path, decoder
 
 
