@@ -77,9 +77,15 @@ def isometric_losses(
 
 def decoder_metric(config: ActionEmbeddingSettings, decoder: ActionDecoder) -> torch.Tensor | None:
     """``G`` on the decoder's input ``w`` for ``iso.latent_metric`` (see
-    :data:`~dyne_torchrl.objectives.iso_settings.LATENT_METRICS`): None (identity) when
-    whitened, ``diag(s^2)`` (the raw latent's metric) when raw."""
-    if config.latent_metric() == "whitened":
+    :data:`~dyne_torchrl.objectives.iso_settings.LATENT_METRICS`): :func:`latent_metric_matrix`
+    of the resolved setting."""
+    return latent_metric_matrix(config.latent_metric(), decoder)
+
+
+def latent_metric_matrix(latent_metric: str, decoder: ActionDecoder) -> torch.Tensor | None:
+    """``G`` on the decoder's input ``w`` for a resolved latent metric: None (identity) when
+    ``"whitened"``, ``diag(s^2)`` (the raw latent's metric pulled back to ``w``) when ``"raw"``."""
+    if latent_metric == "whitened":
         return None
     return torch.diag(decoder.latent_std.square())
 

@@ -14,7 +14,10 @@ Beside the decoder's, a row keeps the geometry of the encoder that decoder was t
 (``encoder/*``: eq. 11-13 and the condition number of the encoder mean on the data's windows, as
 the encoder artifact records them): what iso-enc (``iso.target=both``) did to the map the latents
 come from. That encoder is the artifact of the key the decoder's own key holds, found by
-:func:`dyne_torchrl.cache.artifact_path`, not by the run's log.
+:func:`dyne_torchrl.cache.artifact_path` (not by the run's log) and checked to be that key's.
+A row also names the latent metric its decoder's figures are in (``latent_metric``: the one it
+was trained in, ``iso.latent_metric``): iso-enc's decoder is measured in raw latents, every other
+one in whitened latents, and the two are not one scale.
 
 A null draw (``embedding.decoder_seed`` at ν = 0) records no move; its |Δa| is measured here,
 against its seed's own DynE-TD3 decoder on the same box sample
@@ -39,9 +42,16 @@ from pathlib import Path
 import numpy as np
 from omegaconf import OmegaConf
 
-from dyne_torchrl.cache import MANIFEST, ArtifactError, artifact_path, verify_checksums
+from dyne_torchrl.cache import (
+    MANIFEST,
+    ArtifactError,
+    artifact_path,
+    read_manifest,
+    verify_checksums,
+)
 from dyne_torchrl.checkpoint import atomic_file
 from dyne_torchrl.embedding.artifact import GEOMETRY
+from dyne_torchrl.objectives.iso_settings import IsoSettings
 from dyne_torchrl.results.runs import (
     Run,
     file_order,
@@ -74,8 +84,9 @@ ENCODER_FIGURES = (
     "encoder/data/harmonic",
     "encoder/data/cond_median",
 )
-#: A geometry file's columns: the run, its decoder artifact, :data:`FIGURES`, then the encoder
-#: artifact the decoder was trained on and :data:`ENCODER_FIGURES`.
+#: A geometry file's columns: the run, its decoder artifact and the latent metric of its figures,
+#: :data:`FIGURES`, then the encoder artifact the decoder was trained on and
+#: :data:`ENCODER_FIGURES`.
 COLUMNS = (
     "env",
     "variant",
@@ -83,6 +94,7 @@ COLUMNS = (
     "decoder_seed",
     "revision",
     "artifact",
+    "latent_metric",
     *FIGURES,
     "encoder_artifact",
     *ENCODER_FIGURES,
@@ -91,7 +103,7 @@ COLUMNS = (
 HEADINGS = {
     "data/iso": "iso distortion, data (eq. 11)",
     "data/log": "iso-log, data (eq. 12)",
-    "data/harmonic": "Tr M, data (eq. 13; 2 = isometry)",
+    "data/harmonic": "Tr M, data (eq. 13; d = isometry)",
     "data/cond_median": "cond. median, data",
     "box/iso": "iso distortion, box",
     "box/cond_median": "cond. median, box",
@@ -99,13 +111,15 @@ HEADINGS = {
     "actor_box/cond_median": "cond. median, actor's box",
     "latent_error": "latent error",
     "action_norm": "action norm",
-    "delta_action_mean": "mean \\|Δa\\| vs ν = 0",
-    "delta_action_max": "max \\|Δa\\| vs ν = 0",
+    "delta_action_mean": "mean \\|Δa\\| vs ν_d = 0",
+    "delta_action_max": "max \\|Δa\\| vs ν_d = 0",
     "encoder/data/iso": "encoder iso distortion, data (eq. 11)",
     "encoder/data/log": "encoder iso-log, data (eq. 12)",
-    "encoder/data/harmonic": "encoder Tr M, data (eq. 13; 2 = co-isometry)",
+    "encoder/data/harmonic": "encoder Tr M, data (eq. 13; d = co-isometry)",
     "encoder/data/cond_median": "encoder cond. median, data",
 }
+#: The decoder figures that depend on the latent metric they are measured in.
+METRIC_FIGURES = tuple(name for name in FIGURES if name.startswith(("data/", "box/", "actor_box/")))
 #: The figures a table shows unless told otherwise.
 DEFAULT_FIGURES = (
     "data/iso",
@@ -193,11 +207,19 @@ def decoder_figures(artifact: Path) -> dict[str, float]:
     return {name: float(geometry.get(name, math.nan)) for name in FIGURES}
 
 
+def decoder_latent_metric(decoder: Path) -> str:
+    """``"whitened"`` or ``"raw"``: the latent metric the decoder was trained and measured in,
+    from the settings its artifact saved (``iso.latent_metric``, ``auto`` resolved)."""
+    iso = IsoSettings.coerce(OmegaConf.load(decoder / "config.yaml").get("iso"))
+    return "whitened" if iso is None else iso.resolved_latent_metric()
+
+
 def encoder_artifact(decoder: Path) -> Path | None:
     """The encoder artifact the decoder was trained on: the one of the encoder key its own key
-    holds, in the same cache; None for a decoder without one (SA-DynE's, from pixels, trains
-    on a model whose geometry is not recorded). An encoder missing from the cache is an error:
-    its figures would be lost without a word."""
+    holds, in the same cache, its manifest checked to be that key's; None for a decoder whose
+    key names no encoder (SA-DynE's, from pixels, names its model: its encoder's figures are
+    not read here). An encoder missing from the cache, or another one at its path, is an error:
+    its figures would be lost or wrong without a word."""
     key = json.loads((decoder / MANIFEST).read_text())["key"]
     if "encoder" not in key:
         return None
@@ -207,6 +229,10 @@ def encoder_artifact(decoder: Path) -> Path | None:
             f"The decoder artifact {decoder} was trained on the encoder {path.name}, which is not "
             f"in {decoder.parent}: restore it there, or leave --geometry out."
         )
+    try:
+        read_manifest(path, "encoder", key["encoder"])
+    except ArtifactError as err:
+        raise ResultsError(f"The encoder of the decoder artifact {decoder}: {err}") from err
     return path
 
 
@@ -259,6 +285,7 @@ def actor_box_figures(run: Run, artifact: Path, figures: dict[str, float]) -> di
 
     from dyne_torchrl.embedding.artifact import LATENT_QUANTILES
     from dyne_torchrl.embedding.diagnostics import box_sample, map_figures
+    from dyne_torchrl.embedding.stages import latent_metric_matrix
     from dyne_torchrl.modules.latent_box import LatentBox
 
     if not (artifact / LATENT_QUANTILES).is_file():
@@ -272,7 +299,9 @@ def actor_box_figures(run: Run, artifact: Path, figures: dict[str, float]) -> di
     box = LatentBox.from_decoder(decoder, "quantile", quantile)
     with torch.no_grad():
         points = box_sample(decoder.embed_dim, box.half_width, torch.device("cpu"), box.center)
-    found = map_figures(decoder, {"actor_box": points})
+    # In the metric of the decoder's recorded figures, so that the row's figures are one scale.
+    metric = latent_metric_matrix(decoder_latent_metric(artifact), decoder)
+    found = map_figures(decoder, {"actor_box": points}, metric_in=metric)
     return {name: found[name] for name in ("actor_box/iso", "actor_box/cond_median")}
 
 
@@ -309,6 +338,7 @@ def write_geometry(
         draw = "" if run.decoder_seed is None else run.decoder_seed
         rows.append(
             [run.env, run.variant, run.seed, draw, written_revision(run, revision), artifact.name]
+            + [decoder_latent_metric(artifact)]
             + [figures[name] for name in FIGURES]
             + ["" if encoder is None else encoder.name]
             + list(encoder_figures(encoder).values())
@@ -366,11 +396,22 @@ def geometry_table(
         "encoder (for iso-enc, its own regularized one; a null draw: against its seed's own "
         "DynE-TD3 decoder), actions in [-1, 1]."
     )
+    raw = sorted(
+        {str(row["variant"]) for row in rows if row["latent_metric"] == "raw"},
+        key=variant_sort_key,
+    )
+    if raw and set(figures) & set(METRIC_FIGURES):
+        caption += (
+            f" The decoder figures of {', '.join(raw)} are in raw latents (iso.latent_metric=raw, "
+            "the metric it was trained in: G = diag(s^2) on w), the others' in whitened latents: "
+            "the two are not one scale."
+        )
     if set(figures) & set(ENCODER_FIGURES):
         caption += (
             " encoder = the encoder mean that decoder was trained on (its artifact's "
-            "geometry.json), on the dataset's action windows, in raw latents; its pullback M is "
-            "J J^T (a co-isometry: M = I, Tr M = d)."
+            "geometry.json), on the dataset's action windows, in raw latents; the encoder is "
+            "wide (k x A inputs, d outputs), so its M is J J^T, d x d (M = I at a co-isometry, "
+            "Tr M = d)."
         )
     lines = [caption]
     for env in dict.fromkeys(str(row["env"]) for row in rows):

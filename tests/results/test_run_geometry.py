@@ -5,6 +5,7 @@ import json
 import math
 
 import pytest
+from omegaconf import OmegaConf
 from run_dirs import write_run
 
 from dyne_torchrl.cache import MANIFEST, artifact_path, file_checksums
@@ -14,6 +15,9 @@ from dyne_torchrl.results.run_geometry import (
     FIGURES,
     actor_box_figures,
     decoder_artifact,
+    decoder_latent_metric,
+    encoder_artifact,
+    encoder_figures,
     geometry_table,
     read_geometry,
     redraw_delta,
@@ -40,11 +44,12 @@ def encoder(cache, key=ENCODER_KEY, iso=13.9):
         path.mkdir(parents=True)
         figures = {"data/iso": iso, "data/log": 3.3, "data/harmonic": 7.2, "data/cond_median": 1.2}
         (path / "geometry.json").write_text(json.dumps(figures | {"box/iso": 99.0}))
-        (path / MANIFEST).write_text(json.dumps({"files": file_checksums(path), "key": key}))
+        manifest = {"kind": "encoder", "files": file_checksums(path), "key": key}
+        (path / MANIFEST).write_text(json.dumps(manifest))
     return path
 
 
-def artifact(cache, name, iso, key=None):
+def artifact(cache, name, iso, key=None, settings=None):
     """A decoder artifact with a manifest (its key, checksums) and a geometry.json, and the
     encoder artifact of its key."""
     path = cache / name
@@ -52,7 +57,10 @@ def artifact(cache, name, iso, key=None):
     figures = dict.fromkeys(FIGURES, 1.0) | {"data/iso": iso}
     figures.pop("delta_action_mean")  # a ν = 0 decoder records no move
     (path / "geometry.json").write_text(json.dumps(figures))
-    manifest = {"files": file_checksums(path), "key": key or manifest_key()}
+    key = key or manifest_key()
+    settings = {"iso": key["iso"]} if settings is None else settings  # the saved iso.*
+    OmegaConf.save(OmegaConf.create({"k": 4} | settings), path / "config.yaml")
+    manifest = {"files": file_checksums(path), "key": key}
     (path / MANIFEST).write_text(json.dumps(manifest))
     encoder(cache, manifest["key"]["encoder"])
     return path
@@ -124,18 +132,59 @@ def test_each_row_holds_the_encoder_its_decoder_was_trained_on(tmp_path):
     both = write_run(sweep, "reacher_vertical", "dyne_td3", 0, [-50.0, -11.0], kind="iso",
                      coeffs={"decoder_coeff": 1e-4})  # fmt: skip
     key = manifest_key("iso", 1e-4, encoder=enc_key)
-    log_decoder(both, artifact(cache, "decoder-enc", 0.5, key))
+    iso_enc = {"iso": {"kind": "iso", "target": "both", "latent_metric": "auto"}}
+    log_decoder(both, artifact(cache, "decoder-enc", 0.5, key, iso_enc))
     rows = read_geometry(write_geometry(find_runs([sweep]), tmp_path / "geo.csv", "abc"))
     by_artifact = {row["artifact"]: row for row in rows}
     assert by_artifact["decoder-0"]["encoder_artifact"] == encoder(cache).name
     assert by_artifact["decoder-enc"]["encoder_artifact"] == regularized.name
     assert by_artifact["decoder-enc"]["encoder/data/iso"] == 4.1
+    assert [by_artifact[name]["latent_metric"] for name in ("decoder-0", "decoder-enc")] == [
+        "whitened", "raw"
+    ]  # fmt: skip
     assert by_artifact["decoder-0"]["encoder/data/iso"] == 13.9
     assert [by_artifact["decoder-0"][name] for name in ENCODER_FIGURES] == [13.9, 3.3, 7.2, 1.2]
     table = geometry_table(rows, ["encoder/data/iso", "data/iso"])
     assert "| DynE-TD3 | 1 | 13.9 | 0.4 |" in table
     assert "| iso-TD3 | 1 | 4.1 | 0.5 |" in table
     assert "encoder iso distortion, data (eq. 11)" in table and "J J^T" in table
+
+
+def test_a_decoder_names_the_latent_metric_its_figures_are_in(tmp_path):
+    cache = tmp_path / "cache"
+    settings = {"auto-decoder": ("decoder", "auto"), "auto-both": ("both", "auto"),
+                "raw-decoder": ("decoder", "raw"), "none": None}  # fmt: skip
+    for name, iso in settings.items():
+        path = cache / name
+        path.mkdir(parents=True)
+        target = None if iso is None else {"kind": "iso", "target": iso[0], "latent_metric": iso[1]}
+        OmegaConf.save(OmegaConf.create({"k": 4, "iso": target}), path / "config.yaml")
+    found = {name: decoder_latent_metric(cache / name) for name in settings}
+    # auto: whitened for the decoder alone (the seed's), raw once the encoder is regularized.
+    assert found == {"auto-decoder": "whitened", "auto-both": "raw", "raw-decoder": "raw",
+                     "none": "whitened"}  # fmt: skip
+    rows = [
+        {"env": "reacher_vertical", "variant": variant, "latent_metric": metric, "data/iso": 0.5}
+        | dict.fromkeys((*FIGURES[1:], *ENCODER_FIGURES), math.nan)
+        for variant, metric in (("DynE-TD3", "whitened"), ("iso-enc-TD3", "raw"))
+    ]
+    assert "The decoder figures of iso-enc-TD3 are in raw latents" in geometry_table(rows)
+    assert "raw latents (iso" not in geometry_table(rows, ["latent_error"])  # no metric's figure
+    assert "raw latents (iso" not in geometry_table(rows[:1])
+
+
+def test_an_encoder_of_a_pixel_model_or_made_before_geometry_is_blank(tmp_path):
+    cache = tmp_path / "cache"
+    pixel = cache / "decoder-pixel"
+    pixel.mkdir(parents=True)
+    (pixel / MANIFEST).write_text(json.dumps({"key": {"model": {}, "decoder": {}}}))
+    assert encoder_artifact(pixel) is None
+    assert all(math.isnan(value) for value in encoder_figures(None).values())
+    old = encoder(cache)
+    (old / "geometry.json").unlink()  # an encoder made before artifacts recorded geometry
+    manifest = {"kind": "encoder", "files": file_checksums(old), "key": ENCODER_KEY}
+    (old / MANIFEST).write_text(json.dumps(manifest))
+    assert all(math.isnan(value) for value in encoder_figures(old).values())
 
 
 def test_an_encoder_missing_or_changed_is_named_before_the_file_is_written(tmp_path):
@@ -145,6 +194,10 @@ def test_an_encoder_missing_or_changed_is_named_before_the_file_is_written(tmp_p
     runs = find_runs([sweep])
     (encoder(cache) / "geometry.json").write_text('{"data/iso": 0.0}')
     with pytest.raises(ResultsError, match=r"encoder artifact .*does not match its recorded"):
+        write_geometry(runs, tmp_path / "geo.csv", "abc")
+    other = {"files": file_checksums(encoder(cache)), "key": ENCODER_KEY | {"seed": 1}}
+    (encoder(cache) / MANIFEST).write_text(json.dumps(other | {"kind": "encoder"}))
+    with pytest.raises(ResultsError, match=r"made for other settings .*\['seed'\]"):
         write_geometry(runs, tmp_path / "geo.csv", "abc")
     for file in encoder(cache).iterdir():
         file.unlink()
