@@ -28,7 +28,7 @@ from dyne_torchrl.data.pixel_windows import (
     pixel_window_dataset_key,
 )
 from dyne_torchrl.data.windows import WindowDataset, make_window_dataset, window_dataset_key
-from dyne_torchrl.objectives.iso_settings import IsoSettings
+from dyne_torchrl.objectives.iso_settings import IsoSettings, latent_metric_of
 
 #: Bump when training changes in a way that makes old model artifacts stale.
 FORMAT_VERSION = 1
@@ -122,7 +122,7 @@ class ActionEmbeddingSettings:
     def latent_metric(self) -> str:
         """``"whitened"`` or ``"raw"``: ``iso.latent_metric`` with ``auto`` resolved
         (``"whitened"`` without a regularizer)."""
-        return "whitened" if self.iso is None else self.iso.resolved_latent_metric()
+        return latent_metric_of(self.iso)
 
     def without_decoder_iso(self):
         """The same embedding with ``nu_d = 0``: the decoder the regularized one is compared

@@ -115,3 +115,9 @@ class IsoSettings:
         if self.latent_metric != "auto":
             return self.latent_metric
         return "whitened" if self.target == "decoder" else "raw"
+
+
+def latent_metric_of(iso: IsoSettings | None) -> str:
+    """``"whitened"`` or ``"raw"``: the latent metric of an embedding regularized by ``iso``
+    (:meth:`IsoSettings.resolved_latent_metric`; ``"whitened"`` without a regularizer)."""
+    return "whitened" if iso is None else iso.resolved_latent_metric()

@@ -51,7 +51,7 @@ from dyne_torchrl.cache import (
 )
 from dyne_torchrl.checkpoint import atomic_file
 from dyne_torchrl.embedding.artifact import GEOMETRY
-from dyne_torchrl.objectives.iso_settings import IsoSettings
+from dyne_torchrl.objectives.iso_settings import IsoSettings, latent_metric_of
 from dyne_torchrl.results.runs import (
     Run,
     file_order,
@@ -210,8 +210,7 @@ def decoder_figures(artifact: Path) -> dict[str, float]:
 def decoder_latent_metric(decoder: Path) -> str:
     """``"whitened"`` or ``"raw"``: the latent metric the decoder was trained and measured in,
     from the settings its artifact saved (``iso.latent_metric``, ``auto`` resolved)."""
-    iso = IsoSettings.coerce(OmegaConf.load(decoder / "config.yaml").get("iso"))
-    return "whitened" if iso is None else iso.resolved_latent_metric()
+    return latent_metric_of(IsoSettings.coerce(OmegaConf.load(decoder / "config.yaml").get("iso")))
 
 
 def encoder_artifact(decoder: Path) -> Path | None:
