@@ -47,9 +47,10 @@ def write_run(
     return run
 
 
-def study_script():
-    """``sota_scripts/study.py`` as a module (its ``main``)."""
-    spec = importlib.util.spec_from_file_location("study_script", ROOT / "sota_scripts/study.py")
+def script_module(name: str):
+    """``sota_scripts/<name>.py`` as a module (its ``main`` and helpers)."""
+    path = ROOT / "sota_scripts" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"{name}_script", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module

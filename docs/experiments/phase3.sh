@@ -1,21 +1,26 @@
 #!/usr/bin/env bash
 # Issue 28, after phase2.sh: HalfCheetah-v5, one factor at a time from DynE's default (3 seeds,
-# 200k steps, each decoder's geometry in its artifact), beside TD3; then Hopper-v5's matched
-# baselines (current and paper_2018 TD3 settings, TD3 and DynE-TD3, 4 seeds, 300k steps). Two
-# lanes (lanes.sh), factors first.
-# Resumable: rerun (resume=true on the same dirs).
+# 200k steps, each decoder's geometry in its artifact), beside TD3; then the best combination by
+# the rule fixed in README.md before these runs ended (combine_factors.py: it and TD3 on the fresh
+# seeds 3-5); then Hopper-v5's matched baselines (current and paper_2018 TD3 settings, TD3 and
+# DynE-TD3, 4 seeds, 300k steps). Two lanes (lanes.sh), factors first: they decide what follows.
+# The runs come from CODE28; the rule's script from TOOLS28, a frozen checkout of a main commit
+# that has it, run with venv2's packages.
+# Resumable: rerun (resume=true on the same dirs; the rule decides again from the same runs).
 set -uo pipefail
 # RUNS: the folder outside the repository that holds the frozen code copies, venvs, cache, outputs.
 RUNS=${RUNS:?set RUNS, e.g. RUNS=$HOME/runs}
 OUT=$RUNS/gym28
 CODE=${CODE28:?set CODE28 to the frozen copy of the commit with the factor settings}
+TOOLS=${TOOLS28:-$RUNS/code_tools28}
 export OMP_NUM_THREADS=1 MUJOCO_GL=egl DYNE_CACHE=$RUNS/cache LOG=$OUT/driver.log
+log() { echo "$(date -u +%FT%TZ) $*" >> "$LOG"; }
 mkdir -p "$OUT"
-jobs=$OUT/phase3.jobs
-{ while read -r name overrides; do for seed in 0 1 2; do
-    echo "dyne_td3 $OUT/halfcheetah_$name/seed$seed env=halfcheetah total_steps=200000 seed=$seed" \
-         "$overrides"
-  done; done <<'FACTORS'
+factors=$OUT/phase3.jobs
+while read -r name overrides; do for seed in 0 1 2; do
+  echo "dyne_td3 $OUT/halfcheetah_$name/seed$seed env=halfcheetah total_steps=200000 seed=$seed" \
+       "$overrides"
+done; done > "$factors" <<'FACTORS'
 td3 agent=td3
 dyne agent=dyne_td3
 latent12 agent=dyne_td3 embedding.embed_dim=12
@@ -24,12 +29,38 @@ k2 agent=dyne_td3 embedding.k=2
 ou agent=dyne_td3 embedding.behaviour=ou
 quantile_box agent=dyne_td3 agent.latent_box=quantile
 FACTORS
-  for profile in current paper_2018; do for agent in td3 dyne_td3; do for seed in 0 1 2 3; do
-    echo "dyne_td3 $OUT/hopper_$profile/$agent/seed$seed env=hopper env/td3=$profile" \
-         "total_steps=300000 agent=$agent seed=$seed"
-  done; done; done; } > "$jobs"
+hopper=$OUT/hopper.jobs
+for profile in current paper_2018; do for agent in td3 dyne_td3; do for seed in 0 1 2 3; do
+  echo "dyne_td3 $OUT/hopper_$profile/$agent/seed$seed env=hopper env/td3=$profile" \
+       "total_steps=300000 agent=$agent seed=$seed"
+done; done; done > "$hopper"
 . "$RUNS/venv2/bin/activate" && cd "$CODE" || exit 1
-echo "$(date -u +%FT%TZ) start phase3 lanes ($CODE)" >> "$LOG"
-"$RUNS/lanes.sh" "$jobs"
-rc=$?
-echo "$(date -u +%FT%TZ) phase3 done rc=$rc (non-zero: a job failed, see its line above)" >> "$LOG"
+log "start phase3 factor lanes ($CODE)"
+"$RUNS/lanes.sh" "$factors"
+log "end phase3 factor lanes rc=$? (non-zero: a job failed, see its line above)"
+# The rule on every factor run (an unfinished or missing one stops it, naming the run: then no
+# combination runs until a rerun of this driver has finished them); its files in $OUT/best/, not
+# beside the run groups (their glob would read the curves file back as runs). PYTHONPATH first:
+# the frozen checkout's package, not the one venv2 installed.
+best=$OUT/best
+mkdir -p "$best"
+if PYTHONPATH=$TOOLS python "$TOOLS/sota_scripts/plot.py" "$OUT"/halfcheetah_* --out "$best" \
+     --name halfcheetah_factors --steps 50000,100000,150000,200000 --revision f8fa383 \
+     --export "$best/halfcheetah_factors.csv" \
+     > "$best/decision.log" 2>&1 &&
+   PYTHONPATH=$TOOLS python "$TOOLS/sota_scripts/combine_factors.py" \
+     "$best/halfcheetah_factors.csv" --jobs "$best/fresh.jobs" --runs-dir "$OUT/fresh" \
+     >> "$best/decision.log" 2>&1; then
+  if [ -s "$best/fresh.jobs" ]; then
+    log "start best-combination lanes ($(wc -l < "$best/fresh.jobs") runs; $best/decision.log)"
+    "$RUNS/lanes.sh" "$best/fresh.jobs"
+    log "end best-combination lanes rc=$? (non-zero: a job failed, see its line above)"
+  else
+    log "best combination: no factor has a positive mean, none is run ($best/decision.log)"
+  fi
+else
+  log "best combination: the rule did not run, see $best/decision.log"
+fi
+log "start phase3 Hopper lanes ($CODE)"
+"$RUNS/lanes.sh" "$hopper"
+log "phase3 done rc=$? (non-zero: a job failed, see its line above)"

@@ -49,6 +49,9 @@ fi
 G=$RUNS/gym28
 group halfcheetah_factors f8fa383 --baseline TD3 --steps 25000,50000,100000,150000,200000 \
   --anchors docs/anchors/td3_tianshou2021.csv -- "$G"/halfcheetah_*
+# The best combination and TD3 on the fresh seeds 3-5 (phase3.sh, by the rule of combine_factors.py).
+group halfcheetah_fresh f8fa383 --baseline TD3 --steps 25000,50000,100000,150000,200000 \
+  --anchors docs/anchors/td3_tianshou2021.csv -- "$G/fresh"
 group hopper_current f8fa383 --baseline TD3 --steps 50000,100000,200000,300000 \
   --anchors docs/anchors/td3_tianshou2021.csv -- "$G/hopper_current"
 group hopper_paper_2018 f8fa383 --baseline TD3 --steps 50000,100000,200000,300000 \

@@ -33,6 +33,7 @@ from pathlib import Path
 from dyne_torchrl.checkpoint import atomic_file
 from dyne_torchrl.results.aggregates import REPS, plot_performance_profiles, statistics_table
 from dyne_torchrl.results.anchors import Anchor, anchors_for, read_anchors
+from dyne_torchrl.results.combination import choose_combination, decision_table, factor_deltas
 from dyne_torchrl.results.curve_table import DEFAULT_STEPS, markdown_table
 from dyne_torchrl.results.curves import learning_curves, plot_curves
 from dyne_torchrl.results.decoder_null import null_table
@@ -208,6 +209,8 @@ TABLE_OPTIONS = {
     "sweep": ("source",),  # a ν sweep's CSV (sota_scripts/nu_sweep.py), not a curves file
     "geometry": ("source", "env", "figures"),  # a geometry file (plot.py --geometry)
     "study": ("source", "top"),  # a ν study's CSV (sota_scripts/study.py)
+    # HalfCheetah's factor runs and the best combination their rule chose (combine_factors.py).
+    "combination": ("source",),
 }
 
 OPENING = re.compile(r"<!-- table:([\w.-]+)")
@@ -284,6 +287,9 @@ def marked_table(options: dict[str, object], base: Path) -> str:
         return header + (INTERACTION_NOTE if interaction else "") + table
     if kind == "statistics":
         return header + statistics_table(runs, **options)
+    if kind == "combination":
+        deltas = factor_deltas(runs)
+        return header + decision_table(choose_combination(deltas))
     if kind == "verdict":
         claims = parse_claims(str(options.pop("claims"))) if "claims" in options else []
         if (study := options.pop("study", None)) is not None:

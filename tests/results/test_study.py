@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
-from run_dirs import study_script
+from run_dirs import script_module
 
 from dyne_torchrl.checkpoint import write_eval_log
 from dyne_torchrl.config.naming import variant_name
@@ -239,7 +239,7 @@ def test_the_script_prints_the_best_as_overrides(tmp_path, capsys):
         tmp_path, 0, [(0, -9.0), (100, -4.0), (200, -3.0), (300, -2.0)], nu_d=0.0123, nu_e=4e-4
     )
     write_trial(tmp_path, 1, [(0, -9.0), (100, -8.0), (200, -7.0), (300, -6.0)], kind="iso")
-    study_script().main([str(tmp_path), "--out", str(tmp_path / "out" / "nu_study")])
+    script_module("study").main([str(tmp_path), "--out", str(tmp_path / "out" / "nu_study")])
     printed = capsys.readouterr().out
     assert "| 1 | 0 | log | both | 0.0123 | 0.0004 | -3.00 | -2.00 |" in printed
     best = "iso=log iso.target=both iso.decoder_coeff=0.0123 iso.encoder_coeff=0.0004"
@@ -255,9 +255,9 @@ def test_the_script_writes_the_reruns_of_the_best_of_each_kind(tmp_path, capsys)
     jobs = tmp_path / "tuned.jobs"
     argv = [str(tmp_path), "--out", str(tmp_path / "out" / "nu_study"), "--jobs", str(jobs)]
     with pytest.raises(SystemExit) as exit_:  # --runs-dir missing
-        study_script().main(argv)
+        script_module("study").main(argv)
     assert exit_.value.code == 2 and "--jobs and --runs-dir go together" in capsys.readouterr().err
-    study_script().main([*argv, "--runs-dir", "/runs"])
+    script_module("study").main([*argv, "--runs-dir", "/runs"])
     lines = jobs.read_text().splitlines()
     assert "Wrote 20 reruns" in capsys.readouterr().out  # 2 kinds (not none) x 10 seeds
     assert lines[0] == (
@@ -283,7 +283,7 @@ def test_the_script_writes_the_reruns_of_the_best_of_each_kind(tmp_path, capsys)
 def test_the_script_refuses_bad_input_with_status_2(tmp_path, capsys, make, message):
     make(tmp_path)
     with pytest.raises(SystemExit) as exit_:
-        study_script().main([str(tmp_path), "--out", str(tmp_path / "nu_study")])
+        script_module("study").main([str(tmp_path), "--out", str(tmp_path / "nu_study")])
     assert exit_.value.code == 2
     assert re.search(message, capsys.readouterr().err)
     assert not (tmp_path / "nu_study.csv").exists()

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from run_dirs import study_script
+from run_dirs import script_module
 from test_dyne_td3_script import TINY_AGENT, TINY_EMBEDDING
 
 from dyne_torchrl.checkpoint import read_eval_log
@@ -64,6 +64,6 @@ def test_a_tiny_study_runs_maximizes_the_score_and_reads_back(tmp_path, capsys):
         assert trial.nu_e == float(chosen["iso.encoder_coeff"])
     assert max(trial.score for trial in trials) == pytest.approx(result["best_value"], rel=1e-12)
     out = tmp_path / "docs" / "nu_study"
-    study_script().main([str(sweep), "--out", str(out)])
+    script_module("study").main([str(sweep), "--out", str(out)])
     assert "Best overall" in capsys.readouterr().out
     assert out.with_suffix(".csv").is_file() and out.with_suffix(".png").is_file()
