@@ -1,16 +1,17 @@
 """HalfCheetah's best combination from its factor runs, by the rule fixed before they ended.
 
     python sota_scripts/combine_factors.py docs/curves/halfcheetah_factors.csv
-    python sota_scripts/combine_factors.py $RUNS/gym28/halfcheetah_factors.csv \
-        --jobs $RUNS/gym28/best.jobs --runs-dir $RUNS/gym28/fresh
+    python sota_scripts/combine_factors.py $RUNS/gym28/best/halfcheetah_factors.csv \
+        --jobs $RUNS/gym28/best/fresh.jobs --runs-dir $RUNS/gym28/fresh
 
 Reads the factor runs' curves (``plot.py --export`` of ``phase3.sh``'s HalfCheetah runs), scores
-each factor against DynE-TD3 on seeds 0-2 since 100k and applies the rule of
-``dyne_torchrl.results.combination`` (a factor with a positive mean paired Δ joins; the better of
-the latent sizes; the latent capped at k x A); prints each factor's Δ, whether it joins and the
-combination. ``--jobs FILE --runs-dir DIR`` also writes the combination's and TD3's runs on the
-fresh seeds 3-5 (200k steps; ``DIR/combination/seed<s>``, ``DIR/td3/seed<s>``) as a job file for
-``docs/experiments/lanes.sh``; with no combination the file is written empty (nothing to run).
+each factor against DynE-TD3 on seeds 0-2 since 100k (runs that reached 200k only) and applies
+the rule of ``dyne_torchrl.results.combination`` (a factor with a positive mean paired Δ joins;
+the better of the latent sizes; the latent capped at k x A); prints each factor's Δ, whether it
+joins and the combination. ``--jobs FILE --runs-dir DIR`` also writes the combination's and
+TD3's runs on the fresh seeds 3-5 (200k steps; ``DIR/combination/seed<s>``, ``DIR/td3/seed<s>``)
+as a job file for ``docs/experiments/lanes.sh``; with no combination the file is written empty
+(nothing to run).
 An incomplete factor set or bad input exits with status 2 before anything is written.
 """
 

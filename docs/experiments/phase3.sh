@@ -42,12 +42,15 @@ log "end phase3 factor lanes rc=$? (non-zero: a job failed, see its line above)"
 # combination runs until a rerun of this driver has finished them); its files in $OUT/best/, not
 # beside the run groups (their glob would read the curves file back as runs). PYTHONPATH first:
 # the frozen checkout's package, not the one venv2 installed.
+# A rerun appends its decision (from the same runs, the same) to the log, under its date. plot.py's
+# statistics are since 100k, so that its paired Δ column is the one the rule reads.
 best=$OUT/best
 mkdir -p "$best"
+echo "== $(date -u +%FT%TZ)" >> "$best/decision.log"
 if PYTHONPATH=$TOOLS python "$TOOLS/sota_scripts/plot.py" "$OUT"/halfcheetah_* --out "$best" \
-     --name halfcheetah_factors --steps 50000,100000,150000,200000 --revision f8fa383 \
-     --export "$best/halfcheetah_factors.csv" \
-     > "$best/decision.log" 2>&1 &&
+     --name halfcheetah_factors --steps 50000,100000,150000,200000 --since 100000 \
+     --revision f8fa383 --export "$best/halfcheetah_factors.csv" \
+     >> "$best/decision.log" 2>&1 &&
    PYTHONPATH=$TOOLS python "$TOOLS/sota_scripts/combine_factors.py" \
      "$best/halfcheetah_factors.csv" --jobs "$best/fresh.jobs" --runs-dir "$OUT/fresh" \
      >> "$best/decision.log" 2>&1; then
@@ -63,4 +66,4 @@ else
 fi
 log "start phase3 Hopper lanes ($CODE)"
 "$RUNS/lanes.sh" "$hopper"
-log "phase3 done rc=$? (non-zero: a job failed, see its line above)"
+log "end phase3 Hopper lanes rc=$? (non-zero: a job failed, see its line above); phase3 done"

@@ -9,7 +9,8 @@ combination and fresh seeds test it:
   the shared seeds of its run's score minus DynE-TD3's
   (:func:`~dyne_torchrl.results.aggregates.paired_difference` of
   :func:`~dyne_torchrl.results.scores.run_score`);
-- of alternatives (latent 12 and 24) only the higher-scoring one can join;
+- of alternatives (latent 12 and 24) only the higher-scoring one can join (a tie, which the
+  rule did not foresee, goes to the one listed first, the smaller latent);
 - the latent is capped at k x A, no compression (the most an action sequence of k steps of A
   numbers needs), so with k = 2 joining a latent of 24 becomes 12;
 - no factor with a positive mean: no combination.
@@ -36,6 +37,8 @@ SINCE = 100_000
 #: The seeds the factors ran on (``phase3.sh``) and the fresh seeds that test the combination.
 FACTOR_SEEDS = (0, 1, 2)
 FRESH_SEEDS = (3, 4, 5)
+#: The factor runs' budget (raw env steps): a run short of it does not count.
+FACTOR_STEPS = 200_000
 
 
 @dataclass(frozen=True)
@@ -131,11 +134,14 @@ def factor_deltas(
     factors: Sequence[Factor] = HALFCHEETAH_FACTORS,
     baseline: str = "DynE-TD3",
     since: int = SINCE,
+    budget: int = FACTOR_STEPS,
 ) -> dict[str, tuple[float, float, float, int]]:
     """Each factor's paired Δ score since ``since`` against ``baseline`` on ``seeds``, from the
-    complete runs of ``env``; an error unless the baseline and every factor have a complete run
-    on each of ``seeds`` (a decision on a partial set would not be the rule's)."""
-    window = [kept for kept in (truncated(run, since=since) for run in runs) if len(kept.steps)]
+    runs of ``env`` that reached ``budget``; an error unless the baseline and every factor have
+    such a run on each of ``seeds`` (a decision on a partial set, or on runs all cut at one
+    step, would not be the rule's)."""
+    full = [run for run in runs if run.env == env and run.steps[-1] >= budget]
+    window = [kept for kept in (truncated(run, since=since) for run in full) if len(kept.steps)]
     scores = scores_by_variant(window, env)
     needed = [baseline, *(factor.variant for factor in factors)]
     short = [
@@ -145,8 +151,8 @@ def factor_deltas(
     ]
     if short:
         raise ResultsError(
-            f"The rule needs complete runs of seeds {list(seeds)} of {env}; short: "
-            f"{', '.join(short)}. The runs there: {', '.join(scores) or 'none'}."
+            f"The rule needs runs of seeds {list(seeds)} of {env} to step {budget}; short: "
+            f"{', '.join(short)}. The runs that reached it: {', '.join(scores) or 'none'}."
         )
     on_seeds = {variant: {s: scores[variant][s] for s in seeds} for variant in needed}
     return paired_difference(on_seeds, baseline)
@@ -169,7 +175,7 @@ def decision_table(
     for factor in factors:
         mean, low, high, n = combination.deltas[factor.variant]
         lines.append(
-            f"| {factor.name} | {factor.variant} | {n} | {mean:+.1f} [{low:+.1f}, {high:+.1f}] | "
+            f"| {factor.name} | {factor.variant} | {n} | {mean:+.2f} [{low:+.2f}, {high:+.2f}] | "
             f"{'yes' if factor.name in joined else 'no'} |"
         )
     lines.append("")

@@ -56,6 +56,9 @@ def test_the_better_latent_joins_only_when_positive_and_the_default_k_needs_no_c
     worse_best = choose_combination(deltas(latent12=-3, latent24=-1, quantile_box=4))
     assert [factor.name for factor in worse_best.joined] == ["quantile_box"]
     assert worse_best.overrides() == "agent.latent_box=quantile"
+    # A tie (the rule did not foresee one) goes to the factor listed first, the smaller latent.
+    tie = choose_combination(deltas(latent12=5, latent24=5))
+    assert tie.overrides() == "embedding.embed_dim=12"
 
 
 def test_no_positive_factor_means_no_combination_and_no_runs(tmp_path):
@@ -88,9 +91,17 @@ def test_the_fresh_jobs_run_the_combination_and_td3_on_seeds_3_to_5(tmp_path):
 STEPS = np.array([0, 50_000, 100_000, 150_000, 200_000])
 
 
-def factor_runs(path, skip=()):
-    """A curves file of DynE-TD3 and every factor on seeds 0-2: returns at 100k-200k of
-    variant index v and seed s are 1000 + 10 v + s (+ 100 before 100k, outside the window)."""
+def factor_returns(v, seed, steps):
+    """Variant index v, seed s: 1000 + 40 v + s at 100k, 1000 + 10 v + s after, so a score since
+    100k is 1000 + 20 v + s; before 100k 1100 - 37 v (outside the window, unlike it per
+    variant); seed 3 (not a factor seed) 1000 v higher everywhere."""
+    values = np.where(steps < 100_000, 1100.0 - 37 * v, 1000.0 + 10 * v + seed)
+    values = values + np.where(steps == 100_000, 30.0 * v, 0.0)
+    return values + (1000.0 * v if seed == 3 else 0.0)
+
+
+def factor_runs(path, skip=(), steps=STEPS):
+    """A curves file of DynE-TD3 (v = 0) and every factor (v = 1...) on seeds 0-3."""
     variants = ["DynE-TD3", *NAMES.values()]
     runs = [
         Run(
@@ -98,13 +109,13 @@ def factor_runs(path, skip=()):
             "halfcheetah",
             variant,
             seed,
-            STEPS,
-            np.where(STEPS < 100_000, 1100.0, 1000.0) + 10 * v + seed,
+            steps,
+            factor_returns(v, seed, steps),
             embedding_steps=400_000,
             learning_starts=25_000,
         )
         for v, variant in enumerate(variants)
-        for seed in (0, 1, 2)
+        for seed in (0, 1, 2, 3)
         if (variant, seed) not in skip
     ]
     return write_curves(runs, path, revision="abc1234")
@@ -113,11 +124,18 @@ def factor_runs(path, skip=()):
 def test_factor_scores_count_from_100k_against_dyne_td3_on_the_factor_seeds(tmp_path):
     runs = load_runs([factor_runs(tmp_path / "curves.csv")])
     found = factor_deltas(runs, "halfcheetah", (0, 1, 2))
-    # Factor index v scores 10 v above DynE-TD3 on every seed (the +100 before 100k is left out).
+    # Factor index v scores 20 v above DynE-TD3 on seeds 0-2: step 100k counts, the steps before
+    # it and seed 3 do not (either would change the difference).
     for v, variant in enumerate(NAMES.values(), start=1):
         mean, low, high, n = found[variant]
-        assert (n, mean, low, high) == (3, pytest.approx(10 * v), pytest.approx(10 * v),
-                                        pytest.approx(10 * v))  # fmt: skip
+        assert n == 3
+        assert (mean, low, high) == pytest.approx((20 * v, 20 * v, 20 * v))
+
+
+def test_runs_short_of_the_budget_do_not_count_even_when_all_stop_at_one_step(tmp_path):
+    runs = load_runs([factor_runs(tmp_path / "curves.csv", steps=STEPS[:4])])  # all to 150k
+    with pytest.raises(ResultsError, match=r"to step 200000; short: DynE-TD3 \(none\)"):
+        factor_deltas(runs)
 
 
 def test_a_factor_short_of_a_seed_stops_the_rule_before_any_job_is_written(tmp_path, capsys):
@@ -126,7 +144,7 @@ def test_a_factor_short_of_a_seed_stops_the_rule_before_any_job_is_written(tmp_p
     with pytest.raises(SystemExit) as stop:
         main([str(curves), "--jobs", str(jobs), "--runs-dir", str(tmp_path / "fresh")])
     assert stop.value.code == 2
-    assert re.search(r"short: DynE-TD3 \(k=2\) \(seeds \[0, 1\]\)", capsys.readouterr().err)
+    assert re.search(r"short: DynE-TD3 \(k=2\) \(seeds \[0, 1, 3\]\)\.", capsys.readouterr().err)
     assert not jobs.exists()
 
 
@@ -135,9 +153,9 @@ def test_the_script_prints_the_decision_and_writes_the_jobs(tmp_path, capsys):
     jobs = tmp_path / "best.jobs"
     main([str(curves), "--jobs", str(jobs), "--runs-dir", str(tmp_path / "fresh")])
     out = capsys.readouterr().out
-    # Every factor is positive (10 v); latent24 (v = 2) beats latent12; d_z = 24 > 2 x 6.
-    assert "| latent24 | DynE-TD3 (d_z=24) | 3 | +20.0 [+20.0, +20.0] | yes |" in out
-    assert "| latent12 | DynE-TD3 (d_z=12) | 3 | +10.0 [+10.0, +10.0] | no |" in out
+    # Every factor is positive (20 v); latent24 (v = 2) beats latent12; d_z = 24 > 2 x 6.
+    assert "| latent24 | DynE-TD3 (d_z=24) | 3 | +40.00 [+40.00, +40.00] | yes |" in out
+    assert "| latent12 | DynE-TD3 (d_z=12) | 3 | +20.00 [+20.00, +20.00] | no |" in out
     combination = (
         "embedding.embed_dim=12 embedding.k=2 embedding.behaviour=ou agent.latent_box=quantile"
     )
@@ -178,7 +196,7 @@ def test_a_combination_table_in_docs_is_the_scripts_decision(tmp_path, capsys):
     text = regenerate(f"{marker}\n<!-- /table:best -->\n", tmp_path)
     main([str(tmp_path / "curves" / "factors.csv")])
     assert decision_table_of(text) == capsys.readouterr().out.strip()
-    assert text.startswith(f"{marker}\n\nFrom curves/factors.csv: 18 runs (code revision abc1234).")
+    assert text.startswith(f"{marker}\n\nFrom curves/factors.csv: 24 runs (code revision abc1234).")
     with pytest.raises(ResultsError, match="takes source= only; not since"):
         regenerate(marker.replace("-->", "since=1 -->") + "\n<!-- /table:best -->\n", tmp_path)
 
