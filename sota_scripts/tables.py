@@ -4,6 +4,9 @@
     python sota_scripts/tables.py docs/RESULTS.md
     python sota_scripts/tables.py --check            # exit 1 if any table would change
 
+Both exit 1 when the prose of a section with marked tables cites an interval (``0.28 [-0.07,
+0.63]``) that none of the file's marked tables prints: a number copied from an older table.
+
 A table is marked ``<!-- table:NAME kind=... source=... -->`` ... ``<!-- /table:NAME -->`` and
 computed from the committed curves files it names (written by ``plot.py --export``); the kinds
 and their options: :mod:`dyne_torchrl.results.report`. For example, after
@@ -25,7 +28,7 @@ import argparse
 from pathlib import Path
 
 from dyne_torchrl.results.anchors import AnchorError
-from dyne_torchrl.results.report import update_tables
+from dyne_torchrl.results.report import stale_intervals, update_tables
 from dyne_torchrl.results.variants import ResultsError
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
@@ -47,7 +50,11 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"error: {err}") from err
     for path in changed:
         print(f"{'differs' if args.check else 'updated'}: {path}")
-    if args.check and changed:
+    # Prose that cites a table's interval must cite the table as it is now (after the update).
+    stale = [(path, *cited) for path in files for cited in stale_intervals(path.read_text())]
+    for path, heading, interval in stale:
+        print(f"stale: {path}: {heading}: {interval} is in no marked table; copy it anew")
+    if (args.check and changed) or stale:
         raise SystemExit(1)
 
 

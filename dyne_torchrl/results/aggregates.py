@@ -86,11 +86,14 @@ def interval_estimates(
     }
     out: dict[str, dict[str, tuple[float, float, float]]] = {v: {} for v in matrices}
     for name, aggregate in aggregates.items():
-        with seeded_global_rng(seed):
-            points, intervals = library.get_interval_estimates(
-                matrices, aggregate, reps=reps, confidence_interval_size=CONFIDENCE
-            )
-        for variant in matrices:
+        for variant, matrix in matrices.items():
+            # One variant per call, each from the same seeded stream: its interval does not
+            # depend on which other variants the table holds, so a number cited from it in
+            # docs holds when a variant joins.
+            with seeded_global_rng(seed):
+                points, intervals = library.get_interval_estimates(
+                    {variant: matrix}, aggregate, reps=reps, confidence_interval_size=CONFIDENCE
+                )
             low, high = intervals[variant][:, 0]
             out[variant][name] = (float(points[variant][0]), float(low), float(high))
     return out
@@ -109,32 +112,32 @@ def probability_of_improvement(
         for variant, s in scores.items()
         if variant != baseline
     }
-    if not pairs:
-        return {}
-    with seeded_global_rng(seed):
-        points, intervals = library.get_interval_estimates(
-            pairs,
-            metrics.probability_of_improvement,
-            reps=reps,
-            confidence_interval_size=CONFIDENCE,
-        )
-    return {
-        variant: (float(points[variant]), *map(float, np.ravel(intervals[variant])))
-        for variant in pairs
-    }
+    out = {}
+    for variant, pair in pairs.items():
+        with seeded_global_rng(seed):  # one pair per call, as in interval_estimates
+            points, intervals = library.get_interval_estimates(
+                {variant: pair},
+                metrics.probability_of_improvement,
+                reps=reps,
+                confidence_interval_size=CONFIDENCE,
+            )
+        out[variant] = (float(points[variant]), *map(float, np.ravel(intervals[variant])))
+    return out
 
 
 def paired_difference(
     scores: dict[str, dict[int, float]], baseline: str, seed: int = 0, reps: int = REPS
 ) -> dict[str, tuple[float, float, float, int]]:
     """``{variant: (mean of X_s - baseline_s over shared seeds s, low, high, n)}``: a
-    percentile bootstrap over the shared seeds (with n = 3 it spans about [min, max])."""
-    rng = np.random.default_rng(seed)
+    percentile bootstrap over the shared seeds (with n = 3 it spans about [min, max]); each
+    variant's from its own generator seeded with ``seed``, so that it does not depend on the
+    other variants of ``scores``."""
     out = {}
     for variant, values in scores.items():
         shared = sorted(set(values) & set(scores.get(baseline, {})))
         if variant == baseline or not shared:
             continue
+        rng = np.random.default_rng(seed)
         diff = np.array([values[s] - scores[baseline][s] for s in shared])
         means = diff[rng.integers(0, len(diff), size=(reps, len(diff)))].mean(1)
         tail = (1 - CONFIDENCE) / 2

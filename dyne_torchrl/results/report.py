@@ -317,6 +317,29 @@ def regenerate(text: str, base: Path) -> str:
     return MARKED_TABLE.sub(table, text)
 
 
+_NUMBER = r"[+-]?\d[\d.]*(?:e[+-]?\d+)?"
+#: An interval as the tables print one: ``+0.28 [-0.07, +0.63]``, ``13.6 [10.4, 15.6]``.
+INTERVAL = re.compile(rf"{_NUMBER} \[{_NUMBER}, {_NUMBER}\]")
+
+
+def stale_intervals(text: str) -> list[tuple[str, str]]:
+    """``(section heading, interval)`` for each interval cited in the prose of a section (a
+    ``## `` heading and what follows it) that has a marked table, but printed in none of the
+    text's marked tables (a leading + aside: statistics tables print none): a number typed from
+    an older version of a table, which a change of the runs left behind. Sections without a
+    marked table (copied tables, history) are not checked."""
+    bodies = "\n".join(match["body"] for match in MARKED_TABLE.finditer(text)).replace("+", "")
+    stale = []
+    for section in re.split(r"\n(?=## )", text):
+        if not MARKED_TABLE.search(section):
+            continue
+        heading = section.lstrip("\n").split("\n", 1)[0]
+        for cited in INTERVAL.findall(MARKED_TABLE.sub("", section)):
+            if cited.replace("+", "") not in bodies:
+                stale.append((heading, cited))
+    return stale
+
+
 def marked_tables(text: str) -> list[str]:
     """The names of the marked tables of a markdown text."""
     return [match["name"] for match in MARKED_TABLE.finditer(text)]

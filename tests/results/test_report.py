@@ -2,11 +2,10 @@
 ``sota_scripts/tables.py``): every table in docs/ is what its committed curves files make, and the
 machinery on synthetic runs."""
 
-import importlib.util
 from pathlib import Path
 
 import pytest
-from run_dirs import write_run
+from run_dirs import script_module, write_run
 
 from dyne_torchrl.results.aggregates import statistics_table
 from dyne_torchrl.results.curve_table import markdown_table
@@ -17,6 +16,7 @@ from dyne_torchrl.results.report import (
     marked_tables,
     marker_options,
     regenerate,
+    stale_intervals,
     update_tables,
 )
 from dyne_torchrl.results.runs import find_runs, shifted, write_curves
@@ -34,6 +34,10 @@ def test_every_marked_table_in_docs_is_what_its_curves_files_make():
         assert regenerate(text, path.parent) == text, (
             f"{path}: a marked table differs from what its curves files make; run "
             "python sota_scripts/tables.py and commit the result (or the curves file)."
+        )
+        assert stale_intervals(text) == [], (
+            f"{path}: its prose cites intervals that no marked table prints (copied from an "
+            "older table): copy them anew from the tables (python sota_scripts/tables.py)."
         )
 
 
@@ -171,24 +175,40 @@ def test_a_missing_curves_file_or_closing_marker_names_the_markdown_file(tmp_pat
         update_tables([path])
 
 
-def _tables_script():
-    spec = importlib.util.spec_from_file_location(
-        "tables_script", ROOT / "sota_scripts" / "tables.py"
+def test_prose_that_cites_an_interval_no_table_prints_is_found():
+    table = (
+        "<!-- table:t kind=curves source=c.csv -->\n| x | +0.28 [-0.07, +0.63] |\n<!-- /table:t -->"
     )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    text = (
+        "# Results\n\nBefore any section: 9.9 [1.0, 2.0] is not checked.\n\n"
+        f"## Checked\n\nThe effect is 0.28 [-0.07, 0.63] (+ aside) and was +0.30 [-0.07, +0.63];"
+        f" 13.6 [10.4, 15.6] too.\n\n{table}\n\n"
+        "## A copied table, not checked\n\nIt said 1.5 [1.0, 2.0].\n"
+    )
+    assert stale_intervals(text) == [
+        ("## Checked", "+0.30 [-0.07, +0.63]"),
+        ("## Checked", "13.6 [10.4, 15.6]"),
+    ]
+    # The table's own cells are not prose, and a fixed citation clears it.
+    fixed = text.replace("was +0.30", "was +0.28").replace(" 13.6 [10.4, 15.6] too.", "")
+    assert stale_intervals(fixed) == []
 
 
 def test_the_tables_script(doc, capsys):
     _, path = doc
-    script = _tables_script()
+    script = script_module("tables")
     with pytest.raises(SystemExit) as stopped:
         script.main([str(path), "--check"])
     assert stopped.value.code == 1 and f"differs: {path}" in capsys.readouterr().out
     script.main([str(path)])
     assert f"updated: {path}" in capsys.readouterr().out
     script.main([str(path), "--check"])  # nothing differs: no exit
+    # Prose citing an interval the tables no longer print fails the check, naming it.
+    path.write_text(path.read_text().replace("More prose.", "## Cited\n\nIt was 1.0 [0.5, 2.0]."))
+    with pytest.raises(SystemExit) as stopped:
+        script.main([str(path), "--check"])
+    out = capsys.readouterr().out
+    assert stopped.value.code == 1 and "stale: " in out and "1.0 [0.5, 2.0] is in no marked" in out
     path.write_text("<!-- table:t kind=curves -->\n<!-- /table:t -->\n")
     with pytest.raises(SystemExit, match="takes source="):
         script.main([str(path)])

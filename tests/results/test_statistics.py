@@ -77,7 +77,21 @@ def test_rliable_intervals_are_the_same_each_time_and_leave_numpy_alone():
         probability_of_improvement(scores, "B", reps=REPS),
     )
     assert first == again
-    assert interval_estimates(scores, seed=1, reps=REPS) != first[0]
+    # Another seed, another stream (at 3 seeds the interval is [min, max] for any: use 8).
+    wide = {"A": {s: float(s * s) for s in range(8)}}
+    assert interval_estimates(wide, seed=1, reps=REPS) != interval_estimates(wide, reps=REPS)
+
+
+def test_a_variants_intervals_do_not_depend_on_the_other_variants_of_the_table():
+    # A number cited in docs from a table stays right when a variant joins the table.
+    scores = {"base": {0: 0.0, 1: 1.0, 2: 5.0}, "A": {0: 1.0, 1: 2.0, 2: 7.0}}
+    joined = {"base": scores["base"], "new": {0: 9.0, 1: 3.0, 2: 4.0}, "A": scores["A"]}
+    for stats in (
+        lambda s: interval_estimates(s, reps=REPS)["A"],
+        lambda s: probability_of_improvement(s, "base", reps=REPS)["A"],
+        lambda s: paired_difference(s, "base", reps=REPS)["A"],
+    ):
+        assert stats(joined) == stats(scores)
 
 
 def test_probability_of_improvement_closed_forms():
