@@ -50,7 +50,8 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"error: {err}") from err
     for path in changed:
         print(f"{'differs' if args.check else 'updated'}: {path}")
-    # Prose that cites a table's interval must cite the table as it is now (after the update).
+    # Prose must cite the tables as they are on disk (after the update; with --check, a file
+    # whose tables differ has already failed, and its prose is checked against the old ones).
     stale = [(path, *cited) for path in files for cited in stale_intervals(path.read_text())]
     for path, heading, interval in stale:
         print(f"stale: {path}: {heading}: {interval} is in no marked table; copy it anew")

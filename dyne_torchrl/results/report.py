@@ -317,26 +317,33 @@ def regenerate(text: str, base: Path) -> str:
     return MARKED_TABLE.sub(table, text)
 
 
-_NUMBER = r"[+-]?\d[\d.]*(?:e[+-]?\d+)?"
-#: An interval as the tables print one: ``+0.28 [-0.07, +0.63]``, ``13.6 [10.4, 15.6]``.
-INTERVAL = re.compile(rf"{_NUMBER} \[{_NUMBER}, {_NUMBER}\]")
+_NUMBER = r"(?<![\w.+-])[+-]?\d[\d.]*(?:e[+-]?\d+)?"
+#: An interval as the tables print one: ``+0.28 [-0.07, +0.63]``, ``13.6 [10.4, 15.6]`` (in prose
+#: it may wrap at a space).
+INTERVAL = re.compile(rf"{_NUMBER}\s+\[{_NUMBER},\s+{_NUMBER}\]")
+
+
+def _intervals(text: str) -> set[str]:
+    """The intervals of ``text``, each as one string with single spaces, no leading + (the
+    statistics tables print none) and ASCII minus signs."""
+    text = text.replace("\u2212", "-")
+    return {" ".join(cited.replace("+", "").split()) for cited in INTERVAL.findall(text)}
 
 
 def stale_intervals(text: str) -> list[tuple[str, str]]:
     """``(section heading, interval)`` for each interval cited in the prose of a section (a
     ``## `` heading and what follows it) that has a marked table, but printed in none of the
-    text's marked tables (a leading + aside: statistics tables print none): a number typed from
-    an older version of a table, which a change of the runs left behind. Sections without a
-    marked table (copied tables, history) are not checked."""
-    bodies = "\n".join(match["body"] for match in MARKED_TABLE.finditer(text)).replace("+", "")
+    text's marked tables: a number typed from an older version of a table, which a change of
+    the runs left behind. Sections without a marked table (copied tables, history) are not
+    checked; nor is which row an interval is cited for."""
+    printed = set().union(*(_intervals(match["body"]) for match in MARKED_TABLE.finditer(text)))
     stale = []
     for section in re.split(r"\n(?=## )", text):
         if not MARKED_TABLE.search(section):
             continue
         heading = section.lstrip("\n").split("\n", 1)[0]
-        for cited in INTERVAL.findall(MARKED_TABLE.sub("", section)):
-            if cited.replace("+", "") not in bodies:
-                stale.append((heading, cited))
+        stale += [(heading, cited) for cited in sorted(_intervals(MARKED_TABLE.sub("", section)))
+                  if cited not in printed]  # fmt: skip
     return stale
 
 

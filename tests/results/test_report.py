@@ -177,20 +177,22 @@ def test_a_missing_curves_file_or_closing_marker_names_the_markdown_file(tmp_pat
 
 def test_prose_that_cites_an_interval_no_table_prints_is_found():
     table = (
-        "<!-- table:t kind=curves source=c.csv -->\n| x | +0.28 [-0.07, +0.63] |\n<!-- /table:t -->"
+        "<!-- table:t kind=curves source=c.csv -->\n| -0.03 [-0.38, +0.31] | 13.6 [10.4, 15.6] |"
+        "\n<!-- /table:t -->"
     )
     text = (
         "# Results\n\nBefore any section: 9.9 [1.0, 2.0] is not checked.\n\n"
-        f"## Checked\n\nThe effect is 0.28 [-0.07, 0.63] (+ aside) and was +0.30 [-0.07, +0.63];"
-        f" 13.6 [10.4, 15.6] too.\n\n{table}\n\n"
-        "## A copied table, not checked\n\nIt said 1.5 [1.0, 2.0].\n"
+        "## Checked\n\nThe effect is -0.03 [-0.38, 0.31] (+ aside), \u22120.03 [\u22120.38,\n"
+        "+0.31] (wrapped, a Unicode minus) and 13.6 [10.4, 15.6]; it was -0.05 [-0.38,\n+0.31]"
+        " and not +0.03 [-0.38, +0.31] (a sign flip).\n\n"
+        f"{table}\n\n## A copied table, not checked\n\nIt said 1.5 [1.0, 2.0].\n"
     )
     assert stale_intervals(text) == [
-        ("## Checked", "+0.30 [-0.07, +0.63]"),
-        ("## Checked", "13.6 [10.4, 15.6]"),
+        ("## Checked", "-0.05 [-0.38, 0.31]"),
+        ("## Checked", "0.03 [-0.38, 0.31]"),
     ]
-    # The table's own cells are not prose, and a fixed citation clears it.
-    fixed = text.replace("was +0.30", "was +0.28").replace(" 13.6 [10.4, 15.6] too.", "")
+    # The table's own cells are not prose, and fixed citations clear it.
+    fixed = text.replace("was -0.05", "was -0.03").replace("not +0.03", "not -0.03")
     assert stale_intervals(fixed) == []
 
 
