@@ -14,7 +14,6 @@ Hydra's own exit status 1.
 """
 
 import functools
-import importlib.util
 import runpy
 import subprocess
 import sys
@@ -24,6 +23,7 @@ import pytest
 import torch
 from hydra import compose, initialize_config_dir
 from hydra.core.hydra_config import HydraConfig
+from run_dirs import script_module
 
 from dyne_torchrl.config import check_config
 
@@ -193,8 +193,7 @@ def test_bad_input_is_refused_before_anything_is_made(
 
 @functools.cache
 def _import_once(path):
-    spec = importlib.util.spec_from_file_location(f"{path.stem}_script", path)
-    spec.loader.exec_module(importlib.util.module_from_spec(spec))
+    script_module(path.stem)
 
 
 def test_a_count_written_as_an_integer_valued_float_is_an_int():

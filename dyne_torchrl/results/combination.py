@@ -182,11 +182,9 @@ def decision_table(
     if not combination.joined:
         lines.append("No factor has a positive mean: no combination is run.")
     else:
-        latent = combination.settings.get("embedding.embed_dim")
-        note = (
-            ""
-            if combination.capped is None
-            else (f" (latent {combination.capped} capped at k x A = {latent})")
-        )
+        note = ""
+        if combination.capped is not None:
+            latent = combination.settings["embedding.embed_dim"]
+            note = f" (latent {combination.capped} capped at k x A = {latent})"
         lines.append(f"Combination: {combination.overrides()}{note}.")
     return "\n".join(lines) + "\n"

@@ -1,14 +1,13 @@
 """Results of sweeps (``dyne_torchrl.results.variants``, ``runs``, ``curves``, ``curve_table``,
 ``sota_scripts/plot.py``) on synthetic runs."""
 
-import importlib.util
 import re
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
-from run_dirs import write_run
+from run_dirs import script_module, write_run
 
 from dyne_torchrl.results.anchors import read_anchors
 from dyne_torchrl.results.curve_table import few_seeds_caveat, markdown_table
@@ -199,16 +198,9 @@ def test_a_run_without_a_readable_hydra_config_is_named(tmp_path):
         find_runs([tmp_path])
 
 
-def _plot_script():
-    spec = importlib.util.spec_from_file_location("plot_script", ROOT / "sota_scripts" / "plot.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_plot_script(sweep, capsys):
     root, _, _ = sweep
-    _plot_script().main(
+    script_module("plot").main(
         [str(root / "a"), str(root / "b"), "--out", str(root), "--steps", "1e3", "--reps", "200"]
     )
     printed = capsys.readouterr().out
@@ -216,7 +208,7 @@ def test_plot_script(sweep, capsys):
     assert (root / "curves.png").stat().st_size > 0 and (root / "curves.md").exists()
     (root / "empty").mkdir()
     with pytest.raises(SystemExit, match="No runs found"):
-        _plot_script().main([str(root / "empty")])
+        script_module("plot").main([str(root / "empty")])
 
 
 def test_the_table_puts_the_published_curve_under_ours(tmp_path, anchor_file):
@@ -235,7 +227,7 @@ def test_the_table_puts_the_published_curve_under_ours(tmp_path, anchor_file):
 
 def test_the_plot_script_draws_anchors_and_rejects_a_mistyped_file(tmp_path, anchor_file):
     write_run(tmp_path / "runs", "hopper", "td3", 0, [12.0, 250.0], steps=[0, 5000])
-    script = _plot_script()
+    script = script_module("plot")
     runs, out = str(tmp_path / "runs"), str(tmp_path / "out")
     script.main(
         [runs, "--out", out, "--steps", "5000", "--reps", "100", "--anchors", str(anchor_file)]
@@ -302,7 +294,7 @@ def test_interaction_counted_starts_dyne_curves_after_the_embedding_steps(sweep)
 
 def test_the_plot_script_counts_interaction_and_scores_step0_on_request(sweep):
     root, _, _ = sweep
-    script, out = _plot_script(), root / "out"
+    script, out = script_module("plot"), root / "out"
     script.main([str(root / "a"), str(root / "b"), "--out", str(out), "--reps", "100"])
     default = (out / "curves.md").read_text()
     script.main(
@@ -366,7 +358,7 @@ def test_a_bad_curves_file_is_named(tmp_path, content, message):
 
 def test_the_plot_script_exports_the_curves_it_plots(sweep):
     root, _, _ = sweep
-    script, csv_file = _plot_script(), root / "docs" / "curves" / "sweep.csv"
+    script, csv_file = script_module("plot"), root / "docs" / "curves" / "sweep.csv"
     argv = [str(root / "a"), str(root / "b"), "--out", str(root / "out"), "--reps", "100"]
     with pytest.raises(SystemExit, match="--revision"):
         script.main([*argv, "--export", str(csv_file)])
@@ -390,7 +382,9 @@ def test_a_sweep_in_progress_exports_and_plots_its_finished_runs_only(tmp_path, 
     assert kept == {done, unknown}
     csv_file = tmp_path / "curves.csv"
     argv = [str(tmp_path / "s"), "--out", str(tmp_path / "out"), "--reps", "100"]
-    _plot_script().main([*argv, "--finished", "--export", str(csv_file), "--revision", "abc"])
+    script_module("plot").main(
+        [*argv, "--finished", "--export", str(csv_file), "--revision", "abc"]
+    )
     assert f"left out, in progress: {running} (at 1000 of 5000)" in capsys.readouterr().out
     assert sorted(run.seed for run in read_curves(csv_file)) == [0, 2]
     assert "2 runs" in (tmp_path / "out" / "curves.md").read_text()

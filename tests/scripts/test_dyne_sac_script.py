@@ -1,13 +1,13 @@
 """``sota_scripts/dyne_sac.py``: TorchRL's SAC through ``ActionSequenceDecode`` on a tiny budget
 (raw-step budget, update schedule, evaluations, resume), and ``make_sac``'s TD targets."""
 
-import importlib.util
 from pathlib import Path
 
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
+from run_dirs import script_module
 from test_dyne_td3_script import TINY_EMBEDDING
 from torchrl.objectives import SACLoss
 
@@ -37,12 +37,7 @@ def _config(overrides):
 
 
 def _run(overrides, run_dir):
-    spec = importlib.util.spec_from_file_location(
-        "dyne_sac_script", ROOT / "sota_scripts" / "dyne_sac.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.run(_config(overrides), run_dir)
+    return script_module("dyne_sac").run(_config(overrides), run_dir)
 
 
 def test_a_tiny_run_counts_raw_steps_and_resumes(tmp_path):

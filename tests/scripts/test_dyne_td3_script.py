@@ -1,7 +1,6 @@
 """``sota_scripts/dyne_td3.py`` end to end on tiny budgets: every agent and iso value, loggers,
 resume after SIGKILL, and config errors."""
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -9,6 +8,7 @@ import pytest
 import torch
 from hydra import compose, initialize_config_dir
 from hydra.errors import HydraException
+from run_dirs import script_module
 
 from dyne_torchrl.builders import make_replay_buffer
 from dyne_torchrl.checkpoint import load_checkpoint, read_eval_log
@@ -30,10 +30,7 @@ TINY_AGENT = ["total_steps=200", "eval_every=100", "eval_episodes=2", "device=cp
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("dyne_td3_script", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return script_module("dyne_td3")
 
 
 def _config(overrides):

@@ -8,7 +8,6 @@ the test needs no hook in the code under test. Every comparison is of whole ``ev
 byte for byte.
 """
 
-import importlib.util
 import json
 import logging
 import subprocess
@@ -18,6 +17,7 @@ from pathlib import Path
 import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
+from run_dirs import script_module
 from test_dyne_td3_script import TINY_EMBEDDING
 
 from dyne_torchrl.checkpoint import CheckpointError
@@ -71,10 +71,7 @@ def _command(agent, run_dir, cache_dir, *extra):
 
 def _in_process(agent, run_dir, cache_dir, *extra):
     """The same run as ``_command`` describes, through the script's ``run`` in this process."""
-    script = ROOT / "sota_scripts" / SCRIPTS[agent]
-    spec = importlib.util.spec_from_file_location(f"script_{agent}", script)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = script_module(Path(SCRIPTS[agent]).stem)
     name = "dyne_sac" if agent == "dyne_sac" else "config"
     overrides = [*AGENTS[agent], *BUDGET, f"cache_dir={cache_dir}", *extra]
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):

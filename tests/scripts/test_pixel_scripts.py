@@ -1,7 +1,6 @@
 """From pixels (issue 8): the pixel RL env, the config checks, and ``sota_scripts/dyne_td3.py``
 and ``train_embedding.py`` on tiny budgets for S-DynE-TD3, SA-DynE-TD3 and pixel TD3."""
 
-import importlib.util
 import logging
 import math
 import re
@@ -12,6 +11,7 @@ import pytest
 import torch
 from hydra import compose, initialize_config_dir
 from PIL import Image
+from run_dirs import script_module
 from test_dyne_td3_script import ROOT, TINY_AGENT, _config, _script
 from torchrl.envs.utils import check_env_specs
 
@@ -160,11 +160,7 @@ def test_tiny_pixel_runs(agent, extra, tmp_path, cache_dir, monkeypatch):
 
 
 def test_train_embedding_script_trains_then_reuses_the_pixel_embedding(tmp_path, caplog):
-    spec = importlib.util.spec_from_file_location(
-        "train_embedding_script", ROOT / "sota_scripts" / "train_embedding.py"
-    )
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+    script = script_module("train_embedding")
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
         cfg = compose(
             config_name="train_embedding", overrides=[*TINY_PIXELS, f"cache_dir={tmp_path}"]

@@ -2,7 +2,6 @@
 tiny runs, and one embedding shared by concurrent runs that need it."""
 
 import functools
-import importlib.util
 import os
 import subprocess
 import sys
@@ -10,7 +9,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from run_dirs import write_run
+from run_dirs import script_module, write_run
 from test_dyne_td3_script import TINY_AGENT, TINY_EMBEDDING
 
 from dyne_torchrl.checkpoint import read_eval_log
@@ -20,14 +19,6 @@ ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "sota_scripts" / "dyne_td3.py"
 # Parallel jobs on a shared 2-core machine: one thread each.
 ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
-
-
-def _reproduce():
-    path = ROOT / "sota_scripts" / "reproduce.py"
-    spec = importlib.util.spec_from_file_location("reproduce_script", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def _multirun(command):
@@ -119,13 +110,13 @@ def _expected(out, figure, budget, prefix="", tail="", resume=False):
     ids=["fig4-quick-basic", "fig5-quick-joblib", "fig4-paper-submitit_local", "fig5-paper-slurm"],
 )
 def test_dry_run_prints_the_commands(argv, expected, tmp_path, capsys):
-    _reproduce().main(["--dry-run", "--out", str(tmp_path), *argv])
+    script_module("reproduce").main(["--dry-run", "--out", str(tmp_path), *argv])
     assert capsys.readouterr().out.splitlines() == expected(tmp_path)
     assert not any(tmp_path.iterdir())  # nothing ran
 
 
 def test_dry_run_defaults_to_the_multirun_folder(capsys):
-    _reproduce().main(["--figure", "4", "--dry-run"])
+    script_module("reproduce").main(["--figure", "4", "--dry-run"])
     first = capsys.readouterr().out.splitlines()[0]
     assert f"hydra.sweep.dir={ROOT}/multirun/figure4-quick/reacher_vertical-td3" in first
 
@@ -161,7 +152,7 @@ def test_runs_the_multiruns_then_plots(tmp_path, capsys, monkeypatch):
     # The fake is handed to main() only: nothing shared (subprocess itself, which matplotlib's
     # first import uses to build its font cache) is patched.
     monkeypatch.delenv("OMP_NUM_THREADS", raising=False)  # the script must set it itself
-    module, calls = _reproduce(), []
+    module, calls = script_module("reproduce"), []
     module.main(
         ["--figure", "5", "--seeds", "2", "--launcher", "joblib", "--out", str(tmp_path)],
         start=functools.partial(FakeMultirun, calls, False),
@@ -182,7 +173,9 @@ def test_runs_the_multiruns_then_plots(tmp_path, capsys, monkeypatch):
 
 
 def test_null_draws_add_their_multirun_and_their_table(tmp_path, capsys):
-    _reproduce().main(["--figure", "4", "--null-draws", "3", "--dry-run", "--out", str(tmp_path)])
+    script_module("reproduce").main(
+        ["--figure", "4", "--null-draws", "3", "--dry-run", "--out", str(tmp_path)]
+    )
     lines = capsys.readouterr().out.splitlines()
     assert lines[:2] == _expected(tmp_path, FIG4, QUICK)
     assert lines[2] == (
@@ -193,7 +186,7 @@ def test_null_draws_add_their_multirun_and_their_table(tmp_path, capsys):
         f"hydra.sweep.dir={tmp_path}/reacher_vertical-dyne_td3-null"
     )
     calls = []
-    _reproduce().main(
+    script_module("reproduce").main(
         ["--figure", "4", "--seeds", "2", "--null-draws", "2", "--out", str(tmp_path / "run")],
         start=functools.partial(FakeMultirun, calls, False),
     )
@@ -205,7 +198,7 @@ def test_null_draws_add_their_multirun_and_their_table(tmp_path, capsys):
 
 
 def test_a_failed_multirun_stops_before_the_next(tmp_path):
-    module, calls = _reproduce(), []
+    module, calls = script_module("reproduce"), []
     with pytest.raises(SystemExit, match="agent=td3"):
         module.main(
             ["--figure", "4", "--out", str(tmp_path)],
