@@ -27,10 +27,15 @@ curves file (one row per run and evaluation step), the source of the tables in `
 (``sota_scripts/tables.py``), with the code revision each run's checkpoint records
 (``--revision`` names the runs that record none, or is the short name of what they record).
 ``--geometry FILE`` writes the geometry of the decoder each DynE run used (from the
-artifact its log names) and of the encoder that decoder was trained on
+artifact its log names; a run read from a curves file has none and is left out) and of the
+encoder that decoder was trained on
 (:mod:`dyne_torchrl.results.run_geometry`). ``--finished`` leaves out (and
 names) the runs short of their ``total_steps``, so that a sweep in progress exports and plots
-its finished runs only.
+its finished runs only. ``--merge`` makes ``--export`` and ``--geometry`` add to the files
+instead of replacing them: the runs a file holds that are none of the runs given stay (runs that
+finished on another machine, whose directories are gone but whose curves are committed), and a run
+in both must be the same run (its curve identical to the last bit, its decoder the same artifact);
+the plot and table are then of every run the curves file holds.
 """
 
 from __future__ import annotations
@@ -42,7 +47,7 @@ from dyne_torchrl.results.anchors import AnchorError, read_anchors
 from dyne_torchrl.results.curve_table import DEFAULT_STEPS
 from dyne_torchrl.results.report import summarize_runs
 from dyne_torchrl.results.run_geometry import write_geometry
-from dyne_torchrl.results.runs import load_runs, write_curves
+from dyne_torchrl.results.runs import load_runs, read_curves, write_curves
 from dyne_torchrl.results.variants import ResultsError
 
 
@@ -118,6 +123,12 @@ def main(argv: list[str] | None = None) -> None:
         help="leave out runs short of their total_steps (a sweep in progress), naming them",
     )
     parser.add_argument(
+        "--merge",
+        action="store_true",
+        help="--export/--geometry keep the runs the file holds that are none of these "
+        "(finished on another machine); a run in both must be the same run",
+    )
+    parser.add_argument(
         "--revision",
         default="",
         help="the code revision of runs that record none (or its short name); --export, --geometry",
@@ -136,9 +147,17 @@ def main(argv: list[str] | None = None) -> None:
                 print(f"left out, in progress: {run.path} ({at})")
             runs = [run for run in runs if run.finished]
         if args.export is not None:
-            exported = write_curves(runs, args.export, args.revision)
+            exported = write_curves(runs, args.export, args.revision, merge=args.merge)
         if args.geometry is not None:
-            print(f"Wrote {write_geometry(runs, args.geometry, args.revision)}")
+            # A run read from a curves file has no log to find its decoder by: its geometry is
+            # in the geometry file written beside its own curves.
+            in_dirs = [run for run in runs if run.path.suffix != ".csv"]
+            if skipped := len(runs) - len(in_dirs):
+                print(f"geometry: {skipped} runs from curves files left out (no log)")
+            written = write_geometry(in_dirs, args.geometry, args.revision, merge=args.merge)
+            print(f"Wrote {written}")
+        if args.merge and args.export is not None:
+            runs = read_curves(exported)  # the plot and table: every run the file now holds
         png, table = summarize_runs(
             runs,
             out,

@@ -7,16 +7,28 @@
 # it, a finished run resumes at its last step and exits. A job line is split on whitespace and
 # passed as it is (no quotes, no expansion): overrides and paths must hold no spaces. Set
 # OMP_NUM_THREADS=1 (as the phase drivers do), else each lane's torch takes every core. Exits
-# non-zero when any job failed; each job's status is in the log.
-#   OMP_NUM_THREADS=1 LOG=$OUT/driver.log ./lanes.sh JOBFILE [LANES]
+# non-zero when any job failed; each job's status is in the log. FINISHED=FILE (optional): a list
+# of runs that finished on an earlier machine (sota_scripts/finished_runs.py, paths relative to
+# $RUNS; docs/experiments/finished.txt): a job of a listed run whose directory is not here is
+# skipped and logged, its curves being committed already (plot.py --export --merge keeps them).
+#   OMP_NUM_THREADS=1 LOG=$OUT/driver.log [FINISHED=FILE RUNS=DIR] ./lanes.sh JOBFILE [LANES]
 set -uo pipefail
 JOBS=${1:?usage: LOG=FILE lanes.sh JOBFILE [LANES]}
 LANES=${2:-2}
 export LOG=${LOG:?set LOG to the driver log}
+export FINISHED=${FINISHED:-}
+if [ -n "$FINISHED" ]; then
+  [ -f "$FINISHED" ] || { echo "FINISHED=$FINISHED: no such file" >&2; exit 2; }
+  export RUNS=${RUNS:?set RUNS: the paths of FINISHED are relative to it}
+fi
 run_one() {
   local words
   read -ra words <<< "$1"
   local script=${words[0]} dir=${words[1]}
+  if [ -n "$FINISHED" ] && [ ! -e "$dir" ] && grep -qxF "${dir#"$RUNS"/}" "$FINISHED"; then
+    echo "$(date -u +%FT%TZ) skip $dir: finished on an earlier machine ($FINISHED)" >> "$LOG"
+    return 0
+  fi
   mkdir -p "$(dirname "$dir")"
   echo "$(date -u +%FT%TZ) start $dir" >> "$LOG"
   python "sota_scripts/$script.py" resume=true "hydra.run.dir=$dir" "${words[@]:2}" \

@@ -51,8 +51,9 @@ jobs=$OUT/phase2.jobs
          "total_steps=150000 seed=$seed"
   done; } > "$jobs"
 mkdir -p "$OUT/td3_150k"
-for seed in 0 1 2 3 4; do  # the originals stay at 50k
-  [ -d "$OUT/td3_150k/seed$seed" ] || cp -a "$OUT/td3/seed$seed" "$OUT/td3_150k/seed$seed"
+for seed in 0 1 2 3 4; do  # the originals stay at 50k; gone (another machine), it runs from 0
+  [ -d "$OUT/td3_150k/seed$seed" ] || [ ! -d "$OUT/td3/seed$seed" ] ||
+    cp -a "$OUT/td3/seed$seed" "$OUT/td3_150k/seed$seed"
 done
 ( . "$RUNS/venv/bin/activate" && cd "$RUNS/code_aa6f8c3" || exit 1
   log "start phase2 lanes"

@@ -44,12 +44,19 @@ log "end phase3 factor lanes rc=$? (non-zero: a job failed, see its line above)"
 # the frozen checkout's package, not the one venv2 installed.
 # A rerun appends its decision (from the same runs, the same) to the log, under its date. plot.py's
 # statistics are since 100k, so that its paired Δ column is the one the rule reads.
+# The factor runs that finished on an earlier machine (skipped by lanes.sh) are in the committed
+# curves file, COMMITTED28 (docs/curves/halfcheetah_factors.csv, copied here): the export merges
+# into it (a run here must reproduce its committed curve).
 best=$OUT/best
 mkdir -p "$best"
+committed=${COMMITTED28:-$RUNS/committed/halfcheetah_factors.csv}
+if [ -f "$committed" ] && [ ! -f "$best/halfcheetah_factors.csv" ]; then
+  cp "$committed" "$best/halfcheetah_factors.csv"
+fi
 echo "== $(date -u +%FT%TZ)" >> "$best/decision.log"
 if PYTHONPATH=$TOOLS python "$TOOLS/sota_scripts/plot.py" "$OUT"/halfcheetah_* --out "$best" \
      --name halfcheetah_factors --steps 50000,100000,150000,200000 --since 100000 \
-     --revision f8fa383 --export "$best/halfcheetah_factors.csv" \
+     --revision f8fa383 --merge --export "$best/halfcheetah_factors.csv" \
      >> "$best/decision.log" 2>&1 &&
    PYTHONPATH=$TOOLS python "$TOOLS/sota_scripts/combine_factors.py" \
      "$best/halfcheetah_factors.csv" --jobs "$best/fresh.jobs" --runs-dir "$OUT/fresh" \

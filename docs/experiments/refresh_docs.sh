@@ -5,7 +5,10 @@
 # (--geometry; the artifacts the runs' logs name must be in the cache) and its plot to
 # docs/<group>.png, then every marked table in docs/ from the
 # curves files (tables.py). Run it from the repository root in the project's venv; groups without
-# runs yet are skipped, runs in progress are left out (plot.py --finished names them).
+# runs yet are skipped, runs in progress are left out (plot.py --finished names them). The files
+# are merged into (--merge): a run whose directory is gone (finished on an earlier machine) keeps
+# its committed rows, and a run here must reproduce its committed curve to the last bit. The runs
+# that finished are added to docs/experiments/finished.txt, which lanes.sh skips on a new machine.
 #   RUNS=$HOME/runs bash docs/experiments/refresh_docs.sh
 set -euo pipefail
 RUNS=${RUNS:?set RUNS, e.g. RUNS=$HOME/runs}
@@ -15,13 +18,25 @@ group() {  # name, revision, plot options (up to --), run dirs
   local options=()
   while [ "$1" != "--" ]; do options+=("$1"); shift; done; shift
   local dirs=()
-  for dir in "$@"; do [ -d "$dir" ] && dirs+=("$dir"); done
+  for dir in "$@"; do [ -e "$dir" ] && dirs+=("$dir"); done
   if [ ${#dirs[@]} -eq 0 ]; then echo "skip $name: no runs yet"; return; fi
   python sota_scripts/plot.py "${dirs[@]}" --out docs --name "$name" "${options[@]}" --finished \
-    --export "docs/curves/$name.csv" --geometry "docs/curves/${name}_geometry.csv" \
+    --merge --export "docs/curves/$name.csv" --geometry "docs/curves/${name}_geometry.csv" \
     --revision "$revision" | { grep '^left out' || true; }  # plot.py's failure still fails
   echo "$name: ${#dirs[@]} sweeps -> docs/curves/$name{,_geometry}.csv, docs/$name.png"
 }
+# The runs of some variants of a committed curves file (a table's baselines, whose directories
+# may be gone), as a curves file to plot beside new runs: source, out file, variants.
+pick() {
+  python - "$@" <<'PY'
+import sys
+from dyne_torchrl.results.runs import read_curves, write_curves
+source, out, *variants = sys.argv[1:]
+write_curves([run for run in read_curves(source) if run.variant in variants], out)
+PY
+}
+picked=$(mktemp -d)
+trap 'rm -rf "$picked"' EXIT
 V=$RUNS/null26
 # The ν study's history and plot, once it has ended (Optuna's record is written last; study.py
 # checks the trials against it); RESULTS' study table and tuned claims read docs/study/.
@@ -39,12 +54,16 @@ python sota_scripts/plot.py docs/curves/vertical_null_50k.csv --interaction --ou
 # These two only once their own runs exist (else they would plot the sweep's runs alone). In
 # vertical_interaction's own .md the statistics keep the longest runs only (TD3 to 150k): its
 # comparison at equal interaction is RESULTS' curves table at chosen steps.
-if [ -d "$V/windows10000" ]; then
+# The sweep's DynE-TD3 (and TD3) runs come from its committed curves file: their directories
+# are not needed (nor, on a new machine, here).
+if [ -d "$V/windows10000" ] || [ -f docs/curves/vertical_interaction.csv ]; then
+  pick docs/curves/vertical_null_50k.csv "$picked/dyne.csv" DynE-TD3
   group vertical_interaction aa6f8c3 --interaction --baseline TD3 -- \
-    "$V/td3_150k" "$V/dyne_td3" "$V/windows10000" "$V/windows25000"
+    "$V/td3_150k" "$picked/dyne.csv" "$V/windows10000" "$V/windows25000"
 fi
-if [ -d "$V/dyne_sac" ]; then
-  group vertical_sac_25k aa6f8c3 --until 25000 -- "$V/td3" "$V/dyne_td3" "$V/dyne_sac"
+if [ -d "$V/dyne_sac" ] || [ -f docs/curves/vertical_sac_25k.csv ]; then
+  pick docs/curves/vertical_null_50k.csv "$picked/baselines.csv" TD3 DynE-TD3
+  group vertical_sac_25k aa6f8c3 --until 25000 -- "$picked/baselines.csv" "$V/dyne_sac"
 fi
 G=$RUNS/gym28
 group halfcheetah_factors f8fa383 --baseline TD3 --steps 25000,50000,100000,150000,200000 \
@@ -56,4 +75,10 @@ group hopper_current f8fa383 --baseline TD3 --steps 50000,100000,200000,300000 \
   --anchors docs/anchors/td3_tianshou2021.csv -- "$G/hopper_current"
 group hopper_paper_2018 f8fa383 --baseline TD3 --steps 50000,100000,200000,300000 \
   --anchors docs/anchors/td3_fujimoto2018.csv -- "$G/hopper_paper_2018"
+finished=()
+for folder in "$V" "$G"; do [ -d "$folder" ] && finished+=("$folder"); done
+if [ ${#finished[@]} -gt 0 ]; then
+  python sota_scripts/finished_runs.py "${finished[@]}" --root "$RUNS" \
+    --into docs/experiments/finished.txt
+fi
 python sota_scripts/tables.py

@@ -60,7 +60,7 @@ from dyne_torchrl.results.runs import (
     run_label,
     written_revision,
 )
-from dyne_torchrl.results.variants import ResultsError, env_title, variant_sort_key
+from dyne_torchrl.results.variants import ResultsError, env_order, env_title, variant_sort_key
 
 #: The decoder figures a geometry file keeps (a decoder's ``geometry.json`` keys).
 FIGURES = (
@@ -305,12 +305,17 @@ def actor_box_figures(run: Run, artifact: Path, figures: dict[str, float]) -> di
 
 
 def write_geometry(
-    runs: Sequence[Run], path: str | os.PathLike, revision: str = "", baseline: str = "DynE-TD3"
+    runs: Sequence[Run],
+    path: str | os.PathLike,
+    revision: str = "",
+    baseline: str = "DynE-TD3",
+    merge: bool = False,
 ) -> Path:
     """The decoder geometry of every DynE run among ``runs`` as a geometry file (atomically),
     a null draw's |Δa| against its seed's ``baseline`` decoder; a DynE run that logged no
     decoder (e.g. read from a curves file) is a :class:`ResultsError` before anything is
-    written."""
+    written. ``merge``: keep the rows ``path`` already holds of runs that are none of ``runs``
+    (:func:`merged_rows`)."""
     require_revision(runs, revision)
     if missing := missing_geometry(runs):
         raise ResultsError(
@@ -343,12 +348,46 @@ def write_geometry(
             + list(encoder_figures(encoder).values())
         )
     path = Path(path)
+    if merge and path.exists():
+        rows = merged_rows(rows, read_rows(path, COLUMNS, "geometry"), path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_file(path, ".tmp.csv") as tmp, open(tmp, "w", newline="") as handle:
         writer = csv.writer(handle, lineterminator="\n")
         writer.writerow(COLUMNS)
         writer.writerows(rows)
     return path
+
+
+def _row_key(row: Sequence[object]) -> tuple[str, ...]:
+    """A geometry row's run, as its file writes it: env, variant, seed, decoder seed."""
+    return tuple(str(cell) for cell in row[:4])
+
+
+def _row_order(row: Sequence[object]) -> tuple:
+    env, variant, seed, draw = _row_key(row)
+    return (env_order(env), variant_sort_key(variant), int(seed), int(draw) if draw else -1)
+
+
+def merged_rows(
+    rows: Sequence[Sequence[object]], recorded: Sequence[dict[str, str]], path: Path
+) -> list[Sequence[object]]:
+    """``rows`` and the ``recorded`` rows of the file ``path`` whose runs none of them is (runs
+    finished on another machine, their directories gone), in file order. A run in both must
+    have acted through the same decoder artifact (its figures are measured anew): else a
+    :class:`ResultsError` naming it."""
+    mine = {_row_key(row): row for row in rows}
+    kept = []
+    for old in recorded:
+        key = _row_key([old[column] for column in COLUMNS[:4]])
+        if key not in mine:
+            kept.append([old[column] for column in COLUMNS])
+        elif str(mine[key][5]) != old["artifact"]:
+            raise ResultsError(
+                f"{key[1]} seed {key[2]} acted through the decoder {mine[key][5]}, but {path} "
+                f"records {old['artifact']} for it: not the same run. Find out why before "
+                f"replacing it; to replace it, remove its row from {path}."
+            )
+    return sorted([*rows, *kept], key=_row_order)
 
 
 def read_geometry(path: str | os.PathLike) -> list[dict[str, object]]:

@@ -235,7 +235,7 @@ def counted_once(runs: Sequence[Run]) -> list[Run]:
     """``runs``, refused if two are the same environment, variant, seed and decoder seed."""
     seen = {}
     for run in runs:
-        key = (run.env, run.variant, run.seed, run.decoder_seed)
+        key = run_key(run)
         if key in seen:
             raise ResultsError(
                 f"{seen[key]} and {run.path} are both {run_label(run)} on {run.env}; a run must "
@@ -245,9 +245,18 @@ def counted_once(runs: Sequence[Run]) -> list[Run]:
     return list(runs)
 
 
-def write_curves(runs: Sequence[Run], path: str | os.PathLike, revision: str = "") -> Path:
+def run_key(run: Run) -> tuple:
+    """What makes a run one run of a file: its environment, variant, seed and decoder seed."""
+    return (run.env, run.variant, run.seed, run.decoder_seed)
+
+
+def write_curves(
+    runs: Sequence[Run], path: str | os.PathLike, revision: str = "", merge: bool = False
+) -> Path:
     """Write ``runs`` as a curves file (:data:`CURVE_COLUMNS`, one row per run and evaluation
-    step, in table order); ``revision`` names the code of the runs that do not record one."""
+    step, in table order); ``revision`` names the code of the runs that do not record one.
+    ``merge``: keep the runs ``path`` already holds that are none of ``runs``
+    (:func:`merged_runs`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     running = [f"{run_label(run)} ({run.path})" for run in runs if not run.finished]
@@ -257,6 +266,9 @@ def write_curves(runs: Sequence[Run], path: str | os.PathLike, revision: str = "
             "(plot.py --finished leaves the others out)."
         )
     require_revision(runs, revision)
+    runs = [replace(run, revision=written_revision(run, revision)) for run in runs]
+    if merge and path.exists():
+        runs = merged_runs(runs, read_curves(path), path)
     with atomic_file(path, ".tmp.csv") as tmp, open(tmp, "w", newline="") as handle:
         writer = csv.writer(handle, lineterminator="\n")
         writer.writerow(CURVE_COLUMNS)
@@ -266,7 +278,7 @@ def write_curves(runs: Sequence[Run], path: str | os.PathLike, revision: str = "
                 run.variant,
                 run.seed,
                 "" if run.decoder_seed is None else run.decoder_seed,
-                written_revision(run, revision),
+                run.revision,
                 "" if run.embedding_steps is None else run.embedding_steps,
                 run.learning_starts,
             ]
@@ -275,6 +287,32 @@ def write_curves(runs: Sequence[Run], path: str | os.PathLike, revision: str = "
                 [*fixed, int(s), float(r)] for s, r in zip(run.steps, run.returns, strict=True)
             )
     return path
+
+
+def merged_runs(runs: Sequence[Run], recorded: Sequence[Run], path: Path) -> list[Run]:
+    """``runs`` and the ``recorded`` runs of the file ``path`` that none of them is: the runs a
+    file keeps when their directories are gone (finished on another machine, their curves
+    committed). A run in both must be the same run, its curve identical to the last bit (the
+    same revision, steps and returns): else a :class:`ResultsError` naming it, before anything
+    is written, for a run that does not reproduce its record is not the run the tables cite."""
+    mine = {run_key(run): run for run in runs}
+    for old in recorded:
+        new = mine.get(run_key(old))
+        if new is None:
+            continue
+        same = (
+            (new.revision, new.embedding_steps, new.learning_starts)
+            == (old.revision, old.embedding_steps, old.learning_starts)
+            and np.array_equal(new.steps, old.steps)
+            and np.array_equal(new.returns, old.returns)
+        )
+        if not same:
+            raise ResultsError(
+                f"{run_label(new)} ({new.path}) is not the run {path} records under that name: "
+                "its revision, steps or returns differ. Find out why (other code or packages?) "
+                f"before replacing it; to replace it, remove its rows from {path}."
+            )
+    return [*runs, *(old for old in recorded if run_key(old) not in mine)]
 
 
 def file_order(run: Run) -> tuple:

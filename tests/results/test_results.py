@@ -337,6 +337,42 @@ def test_curves_files_hold_the_runs_and_their_revision_exactly(tmp_path):
         load_runs([path, tmp_path / "runs"])
 
 
+def test_a_merged_curves_file_keeps_the_runs_gone_and_refuses_a_run_that_differs(tmp_path):
+    for seed, returns in ((0, [-40.0, -1 / 3]), (1, [-42.0, -20.0])):
+        write_run(tmp_path / "old", "reacher_vertical", "td3", seed, returns)
+    path = write_curves(find_runs([tmp_path / "old"]), tmp_path / "curves.csv", "aa6f8c3")
+    before = path.read_text()
+    # Another machine: seed 1 again (the same run) and a new seed 2; seed 0's directory is gone.
+    write_run(tmp_path / "new", "reacher_vertical", "td3", 1, [-42.0, -20.0])
+    write_run(tmp_path / "new", "reacher_vertical", "td3", 2, [-41.0, -25.0])
+    write_curves(find_runs([tmp_path / "new"]), path, "aa6f8c3", merge=True)
+    back = {run.seed: run for run in read_curves(path)}
+    assert sorted(back) == [0, 1, 2]
+    np.testing.assert_array_equal(back[0].returns, [-40.0, -1 / 3])  # kept bit for bit
+    assert path.read_text().startswith(before)  # seeds 0-1 first, as before; seed 2 after
+    # Without merge the file holds the runs given only.
+    write_curves(find_runs([tmp_path / "new"]), tmp_path / "only.csv", "aa6f8c3")
+    assert sorted(run.seed for run in read_curves(tmp_path / "only.csv")) == [1, 2]
+    # A run that does not reproduce its record (one return, one revision) is refused unwritten.
+    merged = path.read_text()
+    write_run(tmp_path / "other", "reacher_vertical", "td3", 1, [-42.0, -20.000001])
+    with pytest.raises(ResultsError, match=r"TD3 seed 1 \(.*\) is not the run .* records"):
+        write_curves(find_runs([tmp_path / "other"]), path, "aa6f8c3", merge=True)
+    with pytest.raises(ResultsError, match="revision, steps or returns differ"):
+        write_curves(find_runs([tmp_path / "new"]), path, "bb12345", merge=True)
+    assert path.read_text() == merged
+
+
+def test_the_plot_script_merges_into_its_files_and_plots_every_run_they_hold(sweep):
+    root, _, _ = sweep
+    script, csv_file = script_module("plot"), root / "curves.csv"
+    common = ["--out", str(root / "out"), "--reps", "100", "--revision", "aa6f8c3"]
+    script.main([str(root / "a"), "--export", str(csv_file), *common])
+    script.main([str(root / "b"), "--export", str(csv_file), "--merge", *common])
+    assert {run.variant for run in read_curves(csv_file)} == {"TD3", "DynE-TD3", "iso-TD3"}
+    assert "7 runs" in (root / "out" / "curves.md").read_text()  # the file's, not b's 4
+
+
 @pytest.mark.parametrize(
     ("content", "message"),
     [

@@ -6,7 +6,7 @@ import math
 
 import pytest
 from omegaconf import OmegaConf
-from run_dirs import write_run
+from run_dirs import script_module, write_run
 
 from dyne_torchrl.cache import MANIFEST, artifact_path, file_checksums
 from dyne_torchrl.results.report import regenerate
@@ -23,7 +23,7 @@ from dyne_torchrl.results.run_geometry import (
     redraw_delta,
     write_geometry,
 )
-from dyne_torchrl.results.runs import find_runs
+from dyne_torchrl.results.runs import find_runs, write_curves
 from dyne_torchrl.results.variants import ResultsError
 
 #: The key of the encoder the fixtures' decoders are trained on (its parts need not be real).
@@ -320,3 +320,37 @@ def test_a_quantile_box_run_is_measured_on_the_box_its_actor_acts_in(tmp_path):
     assert found["actor_box/cond_median"] == pytest.approx(expected["actor_box/cond_median"])
     full = map_figures(decoder, {"box": box_sample(2, torch.tensor(1.5), torch.device("cpu"))})
     assert found["actor_box/iso"] != pytest.approx(full["box/iso"])  # another box, other figures
+
+
+def test_a_merged_geometry_file_keeps_the_rows_of_runs_gone_and_refuses_another_decoder(
+    geometry_sweep,
+):
+    root, runs = geometry_sweep
+    path = write_geometry(runs, root / "geo.csv", revision="aa6f8c3")
+    before = path.read_text()
+    # On another machine only DynE-TD3 seed 1 is here: the other two rows stay, in file order.
+    seed1 = [r for r in runs if (r.variant, r.seed) == ("DynE-TD3", 1)]
+    write_geometry(seed1, path, "aa6f8c3", merge=True)
+    assert path.read_text() == before
+    # Without merge the file holds the runs given only.
+    write_geometry(seed1, root / "only.csv", "aa6f8c3")
+    assert [r["seed"] for r in read_geometry(root / "only.csv")] == [1]
+    # The same run through another decoder is refused, the file left as it was.
+    other = artifact(root / "cache", "decoder-other", 0.9)
+    log_decoder(seed1[0].path, other)
+    with pytest.raises(ResultsError, match=r"decoder-other, but .* records decoder-1"):
+        write_geometry(find_runs([seed1[0].path.parent]), path, "aa6f8c3", merge=True)
+    assert path.read_text() == before
+
+
+def test_the_plot_script_measures_the_runs_of_directories_only(geometry_sweep, capsys):
+    root, runs = geometry_sweep
+    dyne = write_curves([r for r in runs if r.variant == "DynE-TD3"], root / "dyne.csv", "abc")
+    iso_dir = next(r.path for r in runs if r.variant.startswith("iso-TD3"))
+    geometry = root / "geo.csv"
+    out = ["--out", str(root / "out"), "--reps", "50"]
+    script_module("plot").main(
+        [str(dyne), str(iso_dir), *out, "--geometry", str(geometry), "--revision", "abc"]
+    )
+    assert "geometry: 2 runs from curves files left out" in capsys.readouterr().out
+    assert [row["variant"] for row in read_geometry(geometry)] == ["iso-TD3 (ν_d=0.01)"]

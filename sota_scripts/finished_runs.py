@@ -1,0 +1,81 @@
+"""The finished runs under a folder, as a list that survives the machine they ran on.
+
+    python sota_scripts/finished_runs.py $RUNS/null26 $RUNS/gym28 --root $RUNS \
+        --into docs/experiments/finished.txt
+
+Every run directory (``eval.csv`` beside ``.hydra/config.yaml``) under the given folders whose
+last evaluation reached its ``total_steps``, as a path relative to ``--root``, one a line, sorted.
+``--into FILE`` adds them to the list FILE already holds (nothing is dropped: a run listed there
+finished on a machine whose folders are gone, its curves committed by ``plot.py --export
+--merge``) and writes it atomically; without it they are printed. ``docs/experiments/lanes.sh``
+skips the jobs of a list's runs whose directories are not here (``FINISHED=FILE``), so that a
+driver restarted on a new machine does not run again what the committed curves already hold.
+A corrupt run or a run outside ``--root`` exits with status 2 before anything is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from dyne_torchrl.checkpoint import EVAL_LOG, atomic_file
+from dyne_torchrl.results.runs import read_run
+from dyne_torchrl.results.variants import ResultsError
+
+
+def finished_runs(folders: list[Path], root: Path) -> list[str]:
+    """The finished runs under ``folders``, relative to ``root``, sorted (each once)."""
+    root = root.resolve()
+    found = set()
+    for folder in folders:
+        for eval_file in folder.rglob(EVAL_LOG):
+            run = read_run(eval_file)
+            if not run.finished:
+                continue
+            try:
+                found.add(str(run.path.resolve().relative_to(root)))
+            except ValueError as err:
+                raise ResultsError(f"{run.path} is not under --root {root}.") from err
+    return sorted(found)
+
+
+def read_list(path: Path) -> list[str]:
+    """The runs a list file names (blank lines and ``#`` comments aside); none if it is absent."""
+    if not path.exists():
+        return []
+    lines = (line.strip() for line in path.read_text().splitlines())
+    return [line for line in lines if line and not line.startswith("#")]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("folders", nargs="+", type=Path, help="folders holding runs")
+    parser.add_argument("--root", type=Path, required=True, help="paths are relative to this")
+    parser.add_argument("--into", type=Path, help="add them to this list file (atomically)")
+    args = parser.parse_args(argv)
+    try:
+        missing = [str(folder) for folder in args.folders if not folder.is_dir()]
+        if missing:
+            raise ResultsError(f"{', '.join(missing)}: no such folder.")
+        runs = finished_runs(args.folders, args.root)
+    except ResultsError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    if args.into is None:
+        print("\n".join(runs))
+        return 0
+    before = set(read_list(args.into))
+    listed = sorted(before | set(runs))
+    with atomic_file(args.into, ".tmp.txt") as tmp:
+        tmp.write_text(
+            "# Runs that finished (sota_scripts/finished_runs.py), relative to $RUNS; lanes.sh\n"
+            "# skips those whose directories are gone (FINISHED=this file).\n"
+            + "".join(f"{run}\n" for run in listed)
+        )
+    print(f"{args.into}: {len(listed)} runs ({len(listed) - len(before)} new)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
