@@ -60,6 +60,14 @@ INTERACTION_NOTE = (
     "curves compare interaction with the environment, not RL steps. "
 )
 
+#: What scores at equal interaction measure, for a statistics table's caption.
+INTERACTION_SCORES = (
+    "At equal interaction: steps count every env step a run used (a DynE run's embedding's "
+    "random steps first), since= and until= included, so each score is over the same span of "
+    "interaction for every run; a pair of runs shares its seed, not its evaluation episodes "
+    "(those are seeded by the RL step). "
+)
+
 
 def windowed(runs: Sequence[Run], until: int | None, since: int | None) -> list[Run]:
     """The runs' evaluations from ``since`` to ``until``
@@ -193,7 +201,7 @@ _COMMON = ("source", "env", "since", "until")
 #: The options each kind of marked table takes (``source`` is required).
 TABLE_OPTIONS = {
     "curves": (*_COMMON, "steps", "interaction", "anchors"),
-    "statistics": (*_COMMON, "baseline", "reps", "seed", "include_untrained"),
+    "statistics": (*_COMMON, "baseline", "reps", "seed", "include_untrained", "interaction"),
     "null": (*_COMMON, "baseline", "reps", "seed", "include_untrained", "include_baseline"),
     "verdict": (
         *_COMMON,
@@ -273,12 +281,15 @@ def marked_table(options: dict[str, object], base: Path) -> str:
     runs = load_runs([base / source for source in sources])
     if (env := options.pop("env", None)) is not None:
         runs = [run for run in runs if run.env == env]
-    runs = windowed(runs, options.pop("until", None), options.pop("since", None))
+    # At equal interaction since= and until= count env steps too, the embedding's included.
+    if interaction := options.pop("interaction", False):
+        runs = [shifted(run) for run in runs]
+    since, until = options.pop("since", None), options.pop("until", None)
+    runs = windowed(runs, until, since)
     header = f"From {', '.join(sources)}: {len(runs)} runs{revisions_note(runs)}.\n\n"
     if kind == "curves":
         anchors = read_anchors(base / options["anchors"]) if "anchors" in options else []
-        interaction = options.get("interaction", False)
-        curves = learning_curves([shifted(run) for run in runs] if interaction else runs)
+        curves = learning_curves(runs)
         table = markdown_table(
             curves,
             options.get("steps", DEFAULT_STEPS),
@@ -286,6 +297,8 @@ def marked_table(options: dict[str, object], base: Path) -> str:
         )
         return header + (INTERACTION_NOTE if interaction else "") + table
     if kind == "statistics":
+        if interaction:  # the span in words: the caption's scores are over it
+            header += f"{INTERACTION_SCORES}Scores over{span_note(since, until)[1:]}. "
         return header + statistics_table(runs, **options)
     if kind == "combination":
         deltas = factor_deltas(runs)

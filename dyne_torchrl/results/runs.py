@@ -191,13 +191,18 @@ def embedding_steps(get) -> int | None:
 
 def shifted(run: Run) -> Run:
     """``run`` against the env steps it used in all: its embedding's random steps first, so
-    that a DynE curve starts at 400k and TD3's at 0 (interaction counted)."""
+    that a DynE curve starts at 400k and TD3's at 0 (interaction counted). Its learning start
+    moves with its steps: the evaluation of its untrained actor stays unscored."""
     if run.embedding_steps is None:
         raise ResultsError(
             f"{run.path} ({run_label(run)}) does not say how many random steps its "
             "embedding took (no embedding.dataset_size or embedding.k in its config)."
         )
-    return replace(run, steps=run.steps + run.embedding_steps)
+    return replace(
+        run,
+        steps=run.steps + run.embedding_steps,
+        learning_starts=run.learning_starts + run.embedding_steps,
+    )
 
 
 def truncated(run: Run, until: int | None = None, since: int | None = None) -> Run:

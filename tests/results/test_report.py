@@ -101,6 +101,38 @@ def test_a_curves_table_can_count_interaction(doc):
     assert "TD3's at 0" in path.read_text()
 
 
+def test_a_statistics_table_at_equal_interaction_scores_one_span_of_env_steps(tmp_path):
+    # TD3 evaluated at raw steps 0-402k, DynE-TD3 at 0-2k after its 400k random steps: over env
+    # steps 400k-402k TD3 scores its three evaluations there, DynE-TD3 its two after learning
+    # began (its untrained actor, at env step 400k, stays unscored).
+    runs = tmp_path / "runs"
+    td3 = [[-30.0, -20.0, -16.0], [-34.0, -22.0, -18.0]]
+    dyne = [[-70.0, -18.0, -12.0], [-60.0, -16.0, -10.0]]
+    for seed in range(2):
+        steps = [0, 400_000, 401_000, 402_000]
+        write_run(runs, "reacher_vertical", "td3", seed, [-90.0, *td3[seed]], steps=steps)
+        write_run(runs, "reacher_vertical", "dyne_td3", seed, dyne[seed])
+    write_curves(find_runs([runs]), tmp_path / "v.csv", "aa6f8c3")
+    path = tmp_path / "R.md"
+    path.write_text(
+        f"<!-- table:s kind=statistics source=v.csv interaction=true since=400000 "
+        f"until=402000 baseline=TD3 reps={REPS} -->\n<!-- /table:s -->\n"
+    )
+    update_tables([path])
+    text = path.read_text()
+    assert "At equal interaction" in text
+    assert "Scores over evaluations from step 400000 to 402000." in text
+    # Scores: TD3 -22 and -24.67, DynE-TD3 -15 and -13; paired Δ +7 and +11.67: mean +9.33.
+    row = next(line for line in text.splitlines() if line.startswith("| DynE-TD3 |"))
+    assert "| 9.33 [7.00, 11.67] (n=2) |" in row
+    assert "| -14.00 [-15.00, -13.00] |" in row  # the mean score; the IQM of two is their mean
+    # In RL steps, the default, the same file scores DynE-TD3 over its own 2 evaluations and TD3
+    # over its 3 after step 0: the same here, so only the caption differs.
+    path.write_text(path.read_text().replace(" interaction=true since=400000 until=402000", ""))
+    update_tables([path])
+    assert "At equal interaction" not in path.read_text()
+
+
 def test_a_study_table_and_its_tuned_claims(doc):
     root, path = doc
     trials = [
@@ -142,7 +174,7 @@ def test_an_equivalence_table_is_made_from_its_marker(doc):
     [
         ("kind=plot source=a.csv", "kind must be one of curves, statistics, null"),
         ("kind=curves", "a curves table takes source="),
-        ("kind=statistics source=a.csv interaction=true", "not interaction"),
+        ("kind=null source=a.csv interaction=true", "not interaction"),
         ("kind=null source=a.csv include_baseline=yes", "expected true or false"),
         ("kind=curves source=a.csv steps=1k", "could not convert"),
         ("kind=verdict source=a.csv", "a verdict table needs claims="),
@@ -162,7 +194,7 @@ def test_marker_options_are_read_by_kind():
     assert options == {"kind": "null", "source": "a.csv,b.csv", "baseline": "DynE-SAC (α_0=0.05)"}
     options = marker_options("t", "kind=curves source=a.csv steps=1e3,5000 since=1000")
     assert options["steps"] == [1000, 5000] and options["since"] == 1000
-    assert set(TABLE_OPTIONS["null"]) > set(TABLE_OPTIONS["statistics"])
+    assert set(TABLE_OPTIONS["null"]) > set(TABLE_OPTIONS["statistics"]) - {"interaction"}
 
 
 def test_a_missing_curves_file_or_closing_marker_names_the_markdown_file(tmp_path):
