@@ -19,7 +19,9 @@ effects against the baseline's null where there are null draws; see
 ``<name>-profiles.png`` (performance profiles) into ``--out`` (default: the first sweep directory),
 and prints the table. ``--include-step0`` scores every evaluation, step 0 included, as the tables
 before issue 26; ``--interaction`` puts the embedding's random steps on the x-axis (DynE curves
-start at 400k, TD3's at 0).
+start at 400k, TD3's at 0); it moves the curves only: ``--since``/``--until`` and the scores still
+count RL steps (a marked ``statistics`` table with ``interaction=true`` scores at equal
+interaction, :mod:`dyne_torchrl.results.report`).
 ``--anchors FILE`` (repeatable) draws and tabulates published curves beside the runs of their
 task, e.g. ``docs/anchors/td3_fujimoto2018.csv`` (TD3's own HalfCheetah and Hopper curves; the
 format: :mod:`dyne_torchrl.results.anchors`). ``--export FILE`` also writes the runs' curves to a
@@ -27,8 +29,8 @@ curves file (one row per run and evaluation step), the source of the tables in `
 (``sota_scripts/tables.py``), with the code revision each run's checkpoint records
 (``--revision`` names the runs that record none, or is the short name of what they record).
 ``--geometry FILE`` writes the geometry of the decoder each DynE run used (from the
-artifact its log names; a run read from a curves file has none and is left out) and of the
-encoder that decoder was trained on
+artifact its log names; a run read from a curves file has none: an error, or with ``--merge``
+left out) and of the encoder that decoder was trained on
 (:mod:`dyne_torchrl.results.run_geometry`). ``--finished`` leaves out (and
 names) the runs short of their ``total_steps``, so that a sweep in progress exports and plots
 its finished runs only. ``--merge`` makes ``--export`` and ``--geometry`` add to the files
@@ -149,12 +151,14 @@ def main(argv: list[str] | None = None) -> None:
         if args.export is not None:
             exported = write_curves(runs, args.export, args.revision, merge=args.merge)
         if args.geometry is not None:
-            # A run read from a curves file has no log to find its decoder by: its geometry is
-            # in the geometry file written beside its own curves.
-            in_dirs = [run for run in runs if run.path.suffix != ".csv"]
-            if skipped := len(runs) - len(in_dirs):
-                print(f"geometry: {skipped} runs from curves files left out (no log)")
-            written = write_geometry(in_dirs, args.geometry, args.revision, merge=args.merge)
+            # With --merge, a run read from a curves file (no log to find its decoder by) keeps
+            # the geometry written beside its own curves; without it, write_geometry refuses it.
+            measured = runs
+            if args.merge:
+                measured = [run for run in runs if run.path.suffix != ".csv"]
+                if skipped := len(runs) - len(measured):
+                    print(f"geometry: {skipped} runs from curves files left out (no log)")
+            written = write_geometry(measured, args.geometry, args.revision, merge=args.merge)
             print(f"Wrote {written}")
         if args.merge and args.export is not None:
             runs = read_curves(exported)  # the plot and table: every run the file now holds

@@ -10,7 +10,8 @@
 # non-zero when any job failed; each job's status is in the log. FINISHED=FILE (optional): a list
 # of runs that finished on an earlier machine (sota_scripts/finished_runs.py, paths relative to
 # $RUNS; docs/experiments/finished.txt): a job of a listed run whose directory is not here is
-# skipped and logged, its curves being committed already (plot.py --export --merge keeps them).
+# skipped and logged, its curves being committed already (plot.py --export --merge keeps them);
+# to run a listed run again on purpose, remove its line from the list first.
 #   OMP_NUM_THREADS=1 LOG=$OUT/driver.log [FINISHED=FILE RUNS=DIR] ./lanes.sh JOBFILE [LANES]
 set -uo pipefail
 JOBS=${1:?usage: LOG=FILE lanes.sh JOBFILE [LANES]}

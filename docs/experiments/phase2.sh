@@ -3,8 +3,8 @@
 # study (Optuna, tuning seed 100, 25k steps, 30 trials), then on two lanes (lanes.sh) the
 # dataset-size ablation (DynE-TD3 with 10k and 25k windows, seeds 0-4,
 # 50k steps), DynE-SAC on seeds 0-9 (25k steps, beside the sweep's DynE-TD3 runs cut at 25k) and
-# TD3 to 150k on seeds 0-4 (copies of the sweep's 50k runs, continued exactly: total_steps is
-# resume-free).
+# TD3 to 150k on seeds 0-4 (from step 0: their first 50k steps are the sweep's runs, bit for bit;
+# a copy of a 50k run continued would look finished at 50k until it resumed).
 # Resumable: rerun (resume=true on the same dirs; the study replays its trials exactly).
 set -uo pipefail
 # RUNS: the folder outside the repository that holds the frozen code copies, venvs, cache, outputs.
@@ -50,11 +50,6 @@ jobs=$OUT/phase2.jobs
     echo "dyne_td3 $OUT/td3_150k/seed$seed env=reacher_vertical obs=state agent=td3" \
          "total_steps=150000 seed=$seed"
   done; } > "$jobs"
-mkdir -p "$OUT/td3_150k"
-for seed in 0 1 2 3 4; do  # the originals stay at 50k; gone (another machine), it runs from 0
-  [ -d "$OUT/td3_150k/seed$seed" ] || [ ! -d "$OUT/td3/seed$seed" ] ||
-    cp -a "$OUT/td3/seed$seed" "$OUT/td3_150k/seed$seed"
-done
 ( . "$RUNS/venv/bin/activate" && cd "$RUNS/code_aa6f8c3" || exit 1
   log "start phase2 lanes"
   "$RUNS/lanes.sh" "$jobs"

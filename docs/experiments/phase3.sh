@@ -54,7 +54,11 @@ if [ -f "$committed" ] && [ ! -f "$best/halfcheetah_factors.csv" ]; then
   cp "$committed" "$best/halfcheetah_factors.csv"
 fi
 echo "== $(date -u +%FT%TZ)" >> "$best/decision.log"
-if PYTHONPATH=$TOOLS python "$TOOLS/sota_scripts/plot.py" "$OUT"/halfcheetah_* --out "$best" \
+shopt -s nullglob
+factor_dirs=("$OUT"/halfcheetah_*)  # none here (all finished elsewhere): the merged file alone
+shopt -u nullglob
+[ ${#factor_dirs[@]} -gt 0 ] || factor_dirs=("$best/halfcheetah_factors.csv")
+if PYTHONPATH=$TOOLS python "$TOOLS/sota_scripts/plot.py" "${factor_dirs[@]}" --out "$best" \
      --name halfcheetah_factors --steps 50000,100000,150000,200000 --since 100000 \
      --revision f8fa383 --merge --export "$best/halfcheetah_factors.csv" \
      >> "$best/decision.log" 2>&1 &&

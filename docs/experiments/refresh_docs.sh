@@ -8,7 +8,8 @@
 # runs yet are skipped, runs in progress are left out (plot.py --finished names them). The files
 # are merged into (--merge): a run whose directory is gone (finished on an earlier machine) keeps
 # its committed rows, and a run here must reproduce its committed curve to the last bit. The runs
-# that finished are added to docs/experiments/finished.txt, which lanes.sh skips on a new machine.
+# that finished and that a curves file now holds are added to docs/experiments/finished.txt,
+# which lanes.sh skips on a new machine.
 #   RUNS=$HOME/runs bash docs/experiments/refresh_docs.sh
 set -euo pipefail
 RUNS=${RUNS:?set RUNS, e.g. RUNS=$HOME/runs}
@@ -77,8 +78,10 @@ group hopper_paper_2018 f8fa383 --baseline TD3 --steps 50000,100000,200000,30000
   --anchors docs/anchors/td3_fujimoto2018.csv -- "$G/hopper_paper_2018"
 finished=()
 for folder in "$V" "$G"; do [ -d "$folder" ] && finished+=("$folder"); done
+curves=()  # the curves files (not the geometry files beside them)
+for file in docs/curves/*.csv; do [[ $file == *_geometry.csv ]] || curves+=("$file"); done
 if [ ${#finished[@]} -gt 0 ]; then
   python sota_scripts/finished_runs.py "${finished[@]}" --root "$RUNS" \
-    --into docs/experiments/finished.txt
+    --curves "${curves[@]}" --into docs/experiments/finished.txt
 fi
 python sota_scripts/tables.py

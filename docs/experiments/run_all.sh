@@ -9,9 +9,18 @@ export RUNS=${RUNS:?set RUNS, e.g. RUNS=$HOME/runs}
 export FINISHED=${FINISHED:-$RUNS/finished.txt}
 [ -f "$FINISHED" ] || { echo "FINISHED=$FINISHED: no such file (copy docs/experiments/finished.txt)"; exit 2; }
 cd "$RUNS"
-# sweep26.sh is Hydra multiruns, which cannot skip a run: run it unless its last run is listed
-# (its sweeps run in order, so every earlier run had finished).
-grep -qxF null26/isoenc_acting/seed9 "$FINISHED" || ./sweep26.sh
+# sweep26.sh is Hydra multiruns, which cannot skip a run: run it unless all its 100 runs are
+# listed (7 variants x seeds 0-9, and the null's 3 decoder draws of each seed).
+sweep26_listed() {
+  local seed group draw
+  for seed in 0 1 2 3 4 5 6 7 8 9; do
+    for group in dyne_td3 td3 iso_paper iso_acting harmonic_acting isoenc_paper isoenc_acting; do
+      grep -qxF "null26/$group/seed$seed" "$FINISHED" || return 1
+    done
+    for draw in 1 2 3; do grep -qxF "null26/null/seed${seed}_dseed$draw" "$FINISHED" || return 1; done
+  done
+}
+sweep26_listed || ./sweep26.sh
 STUDY_CODE=$(cat "$RUNS/NEW_CODE") ./phase2.sh
 ./tuned26.sh  # issue 26's tuned reruns before issue 28's long runs
 CODE28=$(cat "$RUNS/NEW_CODE") ./phase3.sh

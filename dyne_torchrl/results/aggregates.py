@@ -167,23 +167,30 @@ def statistics_table(
     seed: int = 0,
     reps: int = REPS,
     include_untrained: bool = False,
+    interaction: bool = False,
 ) -> str:
     """Markdown tables per environment: each variant's score (:func:`run_score`) as IQM and
     mean with 95% stratified-bootstrap intervals, its final return's IQM, P(X > baseline), the
-    paired difference to the baseline, and apart from the score its mean step-0 return."""
+    paired difference to the baseline, and apart from the score its mean step-0 return.
+    ``interaction``: the runs are at equal interaction (:func:`~dyne_torchrl.results.runs.shifted`),
+    which the caption says of the pairs and of the step-0 column."""
     score = functools.partial(run_score, include_untrained=include_untrained)
     envs = dict.fromkeys(r.env for r in runs)
     scores_of = {env: scores_by_variant(runs, env, score) for env in envs}
     # The caption's caveat follows the runs the tables use (scores_by_variant's complete runs).
     counts = {len(seeds) for table in scores_of.values() for seeds in table.values()}
+    pairs, step0 = "same seeds = same dataset and evaluation episodes", ""
+    if interaction:  # the episodes are seeded by the RL step, which differs at one env step
+        pairs = "a pair shares its seed, not its evaluation episodes, at equal interaction"
+        step0 = " (at env step 0: TD3's only; a DynE run's untrained actor acts later)"
     lines = [
         f"{score_description(include_untrained)}; higher is better. IQM and mean across seeds "
         f"with {CONFIDENCE:.0%} stratified-bootstrap intervals (rliable, {reps} resamples; a "
         f"seed's null draws count once, as their mean); P(X > {baseline}): probability of "
         f"improvement with its interval; paired Δ: mean over shared seeds of X - {baseline} with "
-        "a percentile-bootstrap interval over seeds (same seeds = same dataset and evaluation "
-        "episodes); step-0 return: the untrained actor's, mean with a percentile-bootstrap "
-        "interval over seeds. " + few_seeds_caveat(counts, "each interval", "the estimate")
+        f"a percentile-bootstrap interval over seeds ({pairs}); step-0 return: the untrained "
+        f"actor's, mean with a percentile-bootstrap interval over seeds{step0}. "
+        + few_seeds_caveat(counts, "each interval", "the estimate")
     ]
     if any(run.revision == PUBLISHED for run in runs):
         lines[0] += (

@@ -63,9 +63,8 @@ INTERACTION_NOTE = (
 #: What scores at equal interaction measure, for a statistics table's caption.
 INTERACTION_SCORES = (
     "At equal interaction: steps count every env step a run used (a DynE run's embedding's "
-    "random steps first), since= and until= included, so each score is over the same span of "
-    "interaction for every run; a pair of runs shares its seed, not its evaluation episodes "
-    "(those are seeded by the RL step). "
+    "random steps first), since= and until= included, so that each score is over the same span "
+    "of interaction for every run. "
 )
 
 
@@ -298,8 +297,9 @@ def marked_table(options: dict[str, object], base: Path) -> str:
         return header + (INTERACTION_NOTE if interaction else "") + table
     if kind == "statistics":
         if interaction:  # the span in words: the caption's scores are over it
-            header += f"{INTERACTION_SCORES}Scores over{span_note(since, until)[1:]}. "
-        return header + statistics_table(runs, **options)
+            span = span_note(since, until)
+            header += INTERACTION_SCORES + (f"Scores over{span[1:]}. " if span else "")
+        return header + statistics_table(runs, interaction=interaction, **options)
     if kind == "combination":
         deltas = factor_deltas(runs)
         return header + decision_table(choose_combination(deltas))

@@ -309,7 +309,7 @@ def merged_runs(runs: Sequence[Run], recorded: Sequence[Run], path: Path) -> lis
             (new.revision, new.embedding_steps, new.learning_starts)
             == (old.revision, old.embedding_steps, old.learning_starts)
             and np.array_equal(new.steps, old.steps)
-            and np.array_equal(new.returns, old.returns)
+            and np.array_equal(new.returns, old.returns, equal_nan=True)
         )
         if not same:
             raise ResultsError(

@@ -126,11 +126,17 @@ def test_a_statistics_table_at_equal_interaction_scores_one_span_of_env_steps(tm
     row = next(line for line in text.splitlines() if line.startswith("| DynE-TD3 |"))
     assert "| 9.33 [7.00, 11.67] (n=2) |" in row
     assert "| -14.00 [-15.00, -13.00] |" in row  # the mean score; the IQM of two is their mean
-    # In RL steps, the default, the same file scores DynE-TD3 over its own 2 evaluations and TD3
-    # over its 3 after step 0: the same here, so only the caption differs.
-    path.write_text(path.read_text().replace(" interaction=true since=400000 until=402000", ""))
+    assert "a pair shares its seed, not its evaluation episodes" in text
+    assert "same dataset and evaluation episodes" not in text
+    # In RL steps, the default, TD3 runs to 402k and DynE-TD3 to 2k: the shorter are left out.
+    path.write_text(path.read_text().replace(" since=400000 until=402000", ""))
     update_tables([path])
-    assert "At equal interaction" not in path.read_text()
+    assert "Scores over" not in path.read_text()  # no span given: none said
+    path.write_text(path.read_text().replace(" interaction=true", ""))
+    update_tables([path])
+    text = path.read_text()
+    assert "At equal interaction" not in text and "same dataset and evaluation episodes" in text
+    assert "Left out, shorter than the others" in text and "| DynE-TD3 |" not in text
 
 
 def test_a_study_table_and_its_tuned_claims(doc):

@@ -332,6 +332,12 @@ def test_a_merged_geometry_file_keeps_the_rows_of_runs_gone_and_refuses_another_
     seed1 = [r for r in runs if (r.variant, r.seed) == ("DynE-TD3", 1)]
     write_geometry(seed1, path, "aa6f8c3", merge=True)
     assert path.read_text() == before
+    # A run the file lacks joins it in file order (between seed 0 and iso-TD3).
+    others = [r for r in runs if r not in seed1]
+    partial = write_geometry(others, root / "partial.csv", "aa6f8c3")
+    assert partial.read_text() != before
+    write_geometry(seed1, partial, "aa6f8c3", merge=True)
+    assert partial.read_text() == before
     # Without merge the file holds the runs given only.
     write_geometry(seed1, root / "only.csv", "aa6f8c3")
     assert [r["seed"] for r in read_geometry(root / "only.csv")] == [1]
@@ -343,14 +349,17 @@ def test_a_merged_geometry_file_keeps_the_rows_of_runs_gone_and_refuses_another_
     assert path.read_text() == before
 
 
-def test_the_plot_script_measures_the_runs_of_directories_only(geometry_sweep, capsys):
+def test_the_plot_script_measures_runs_of_directories_only_when_merging(geometry_sweep, capsys):
     root, runs = geometry_sweep
     dyne = write_curves([r for r in runs if r.variant == "DynE-TD3"], root / "dyne.csv", "abc")
     iso_dir = next(r.path for r in runs if r.variant.startswith("iso-TD3"))
     geometry = root / "geo.csv"
-    out = ["--out", str(root / "out"), "--reps", "50"]
-    script_module("plot").main(
-        [str(dyne), str(iso_dir), *out, "--geometry", str(geometry), "--revision", "abc"]
-    )
+    argv = [str(dyne), str(iso_dir), "--out", str(root / "out"), "--reps", "50"]
+    argv += ["--geometry", str(geometry), "--revision", "abc"]
+    # Without --merge a file written anew would lack their rows: refused, nothing written.
+    with pytest.raises(SystemExit, match="No decoder artifact in the log of DynE-TD3 seed 0"):
+        script_module("plot").main(argv)
+    assert not geometry.exists()
+    script_module("plot").main([*argv, "--merge"])
     assert "geometry: 2 runs from curves files left out" in capsys.readouterr().out
     assert [row["variant"] for row in read_geometry(geometry)] == ["iso-TD3 (ν_d=0.01)"]
