@@ -59,12 +59,14 @@ python sota_scripts/plot.py docs/curves/vertical_null_50k.csv --interaction --ou
 # are not needed (nor, on a new machine, here).
 if [ -d "$V/windows10000" ] || [ -f docs/curves/vertical_interaction.csv ]; then
   pick docs/curves/vertical_null_50k.csv "$picked/dyne.csv" DynE-TD3
-  group vertical_interaction aa6f8c3 --interaction --baseline TD3 -- \
+  group vertical_interaction aa6f8c3 --interaction --baseline TD3 \
+    --steps 40000,90000,100000,150000,400000,450000 -- \
     "$V/td3_150k" "$picked/dyne.csv" "$V/windows10000" "$V/windows25000"
 fi
 if [ -d "$V/dyne_sac" ] || [ -f docs/curves/vertical_sac_25k.csv ]; then
   pick docs/curves/vertical_null_50k.csv "$picked/baselines.csv" TD3 DynE-TD3
-  group vertical_sac_25k aa6f8c3 --until 25000 -- "$picked/baselines.csv" "$V/dyne_sac"
+  group vertical_sac_25k aa6f8c3 --until 25000 --steps 1000,5000,9000,15000,20000,25000 -- \
+    "$picked/baselines.csv" "$V/dyne_sac"
 fi
 G=$RUNS/gym28
 group halfcheetah_factors f8fa383 --baseline TD3 --steps 25000,50000,100000,150000,200000 \
