@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
-# Issue 26, after sweep26.sh: iso-log-TD3 at the paper's ν (seeds 0-9, two lanes), then the ν
-# study (Optuna, tuning seed 100, 25k steps, 30 trials), then on two lanes (lanes.sh) the
-# dataset-size ablation (DynE-TD3 with 10k and 25k windows, seeds 0-4,
+# Issue 26, after sweep26.sh: iso-log-TD3 at the paper's ν (seeds 0-9, two lanes), then on two
+# lanes (lanes.sh) the dataset-size ablation (DynE-TD3 with 10k and 25k windows, seeds 0-4,
 # 50k steps), DynE-SAC on seeds 0-9 (25k steps, beside the sweep's DynE-TD3 runs cut at 25k) and
 # TD3 to 150k on seeds 0-4 (from step 0: their first 50k steps are the sweep's runs, bit for bit;
-# a copy of a 50k run continued would look finished at 50k until it resumed).
+# a copy of a 50k run continued would look finished at 50k until it resumed); then the ν study
+# (Optuna, tuning seed 100, 25k steps, 30 trials): last, since its trials are not skipped on a
+# new machine (a Hydra multirun) while the lanes' finished runs are.
 # Resumable: rerun (resume=true on the same dirs; the study replays its trials exactly).
 set -uo pipefail
 # RUNS: the folder outside the repository that holds the frozen code copies, venvs, cache, outputs.
@@ -27,16 +28,6 @@ done > "$jobs"
   rc=$?
   log "end isolog lanes rc=$rc (non-zero: a job failed, see its line above)" )
 
-# The study runs from the code that has its search space (iso.target in {decoder, both}).
-STUDY_CODE=${STUDY_CODE:?set STUDY_CODE to the frozen copy of the study commit}
-( . "$RUNS/venv2/bin/activate" && cd "$STUDY_CODE" || exit 1
-  log "start study ($STUDY_CODE)"
-  python sota_scripts/dyne_td3.py -m "${common[@]}" hydra/sweeper=optuna_nu hydra.sweeper.n_jobs=2 \
-    seed=100 total_steps=25000 "hydra.sweep.dir=$OUT/study" 'hydra.sweep.subdir=trial${hydra.job.num}' \
-    >> "$OUT/study.log" 2>&1
-  rc=$?
-  log "end study rc=$rc" )
-
 # The ablation, DynE-SAC and TD3's longer runs from the sweep's code.
 jobs=$OUT/phase2.jobs
 { for size in 10000 25000; do for seed in 0 1 2 3 4; do
@@ -55,4 +46,14 @@ jobs=$OUT/phase2.jobs
   "$RUNS/lanes.sh" "$jobs"
   rc=$?
   log "end phase2 lanes rc=$rc (non-zero: a job failed, see its line above)" )
+# The study runs from the code that has its search space (iso.target in {decoder, both}).
+STUDY_CODE=${STUDY_CODE:?set STUDY_CODE to the frozen copy of the study commit}
+( . "$RUNS/venv2/bin/activate" && cd "$STUDY_CODE" || exit 1
+  log "start study ($STUDY_CODE)"
+  python sota_scripts/dyne_td3.py -m "${common[@]}" hydra/sweeper=optuna_nu hydra.sweeper.n_jobs=2 \
+    seed=100 total_steps=25000 "hydra.sweep.dir=$OUT/study" 'hydra.sweep.subdir=trial${hydra.job.num}' \
+    >> "$OUT/study.log" 2>&1
+  rc=$?
+  log "end study rc=$rc" )
+
 log "phase2 done"
