@@ -23,21 +23,15 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from dyne_torchrl.checkpoint import EVAL_LOG, atomic_file
-from dyne_torchrl.results.runs import Run, load_runs, read_run, run_key
+from dyne_torchrl.results.runs import Run, load_runs, read_run, run_key, same_curve
 from dyne_torchrl.results.variants import ResultsError
 
 
 def committed(run: Run, curves: dict[tuple, list[Run]]) -> bool:
     """Whether a curves file holds ``run`` (by its key), with the same curve to the last bit
     (a key can name runs of two files: TD3 to 50k in one, to 150k in another)."""
-    return any(
-        np.array_equal(held.steps, run.steps)
-        and np.array_equal(held.returns, run.returns, equal_nan=True)
-        for held in curves.get(run_key(run), [])
-    )
+    return any(same_curve(held, run) for held in curves.get(run_key(run), []))
 
 
 def finished_runs(folders: list[Path], root: Path, curves: dict[tuple, list[Run]]) -> list[str]:

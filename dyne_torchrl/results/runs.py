@@ -294,6 +294,13 @@ def write_curves(
     return path
 
 
+def same_curve(run: Run, other: Run) -> bool:
+    """Whether two runs evaluated at the same steps with the same returns, to the last bit."""
+    return np.array_equal(run.steps, other.steps) and np.array_equal(
+        run.returns, other.returns, equal_nan=True
+    )
+
+
 def merged_runs(runs: Sequence[Run], recorded: Sequence[Run], path: Path) -> list[Run]:
     """``runs`` and the ``recorded`` runs of the file ``path`` that none of them is: the runs a
     file keeps when their directories are gone (finished on another machine, their curves
@@ -305,12 +312,11 @@ def merged_runs(runs: Sequence[Run], recorded: Sequence[Run], path: Path) -> lis
         new = mine.get(run_key(old))
         if new is None:
             continue
-        same = (
-            (new.revision, new.embedding_steps, new.learning_starts)
-            == (old.revision, old.embedding_steps, old.learning_starts)
-            and np.array_equal(new.steps, old.steps)
-            and np.array_equal(new.returns, old.returns, equal_nan=True)
-        )
+        same = (new.revision, new.embedding_steps, new.learning_starts) == (
+            old.revision,
+            old.embedding_steps,
+            old.learning_starts,
+        ) and same_curve(new, old)
         if not same:
             raise ResultsError(
                 f"{run_label(new)} ({new.path}) is not the run {path} records under that name: "
