@@ -5,7 +5,10 @@
     python sota_scripts/tables.py --check            # exit 1 if any table would change
 
 Both exit 1 when the prose of a section with marked tables cites an interval (``0.28 [-0.07,
-0.63]``) that none of the file's marked tables prints: a number copied from an older table.
+0.63]``) that none of the file's marked tables prints: a number copied from an older table; and,
+over all of docs/ (no files given), when a file under docs/ is reached by no link from README.md
+or docs/RESULTS.md (:mod:`dyne_torchrl.results.doc_links`): a section deleted by mistake leaves
+its figure and curves file behind.
 
 A table is marked ``<!-- table:NAME kind=... source=... -->`` ... ``<!-- /table:NAME -->`` and
 computed from the committed curves files it names (written by ``plot.py --export``); the kinds
@@ -28,10 +31,14 @@ import argparse
 from pathlib import Path
 
 from dyne_torchrl.results.anchors import AnchorError
+from dyne_torchrl.results.doc_links import unreached_files
 from dyne_torchrl.results.report import stale_intervals, update_tables
 from dyne_torchrl.results.variants import ResultsError
 
-DOCS = Path(__file__).resolve().parents[1] / "docs"
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+#: Where a reader starts: every file under docs/ must be reachable by links from these.
+ENTRY_POINTS = (ROOT / "README.md", DOCS / "RESULTS.md")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -55,7 +62,13 @@ def main(argv: list[str] | None = None) -> None:
     stale = [(path, *cited) for path in files for cited in stale_intervals(path.read_text())]
     for path, heading, interval in stale:
         print(f"stale: {path}: {heading}: {interval} is in no marked table; copy it anew")
-    if (args.check and changed) or stale:
+    unreached = [] if args.files else unreached_files(DOCS, ENTRY_POINTS)
+    for path in unreached:
+        print(
+            f"unreached: {path}: no link from {' or '.join(p.name for p in ENTRY_POINTS)} leads "
+            "to it; link it from the section it belongs to, or delete it"
+        )
+    if (args.check and changed) or stale or unreached:
         raise SystemExit(1)
 
 

@@ -56,9 +56,10 @@ python sota_scripts/plot.py docs/curves/vertical_null_50k.csv --interaction --ou
 # vertical_interaction's own .md the statistics keep the longest runs only (TD3 to 150k): its
 # comparison at equal interaction is RESULTS' curves table at chosen steps.
 # The sweep's DynE-TD3 (and TD3) runs come from its committed curves file: their directories
-# are not needed (nor, on a new machine, here).
+# are not needed (nor, on a new machine, here). The ablation takes DynE-TD3's null draws too:
+# at equal RL steps each windows run is measured against its seed's null mean (issue 26 item 1).
 if [ -d "$V/windows10000" ] || [ -f docs/curves/vertical_interaction.csv ]; then
-  pick docs/curves/vertical_null_50k.csv "$picked/dyne.csv" DynE-TD3
+  pick docs/curves/vertical_null_50k.csv "$picked/dyne.csv" DynE-TD3 "DynE-TD3 (null)"
   group vertical_interaction aa6f8c3 --interaction --baseline TD3 \
     --steps 40000,90000,100000,150000,400000,450000 -- \
     "$V/td3_150k" "$picked/dyne.csv" "$V/windows10000" "$V/windows25000"
@@ -86,4 +87,7 @@ if [ ${#finished[@]} -gt 0 ]; then
   python sota_scripts/finished_runs.py "${finished[@]}" --root "$RUNS" \
     --curves "${curves[@]}" --into docs/experiments/finished.txt
 fi
+# Last, so that everything above is done when it fails: it exits 1 on a file under docs/ that no
+# link from README.md or docs/RESULTS.md reaches, e.g. a new group's plot and curves file, until
+# the section they belong to links them (then run tables.py again).
 python sota_scripts/tables.py

@@ -10,5 +10,6 @@ scores), :mod:`~.curves` and :mod:`~.curve_table` (learning curves, their table)
 :mod:`~.study_plot` (the Optuna study of ν), :mod:`~.verdicts` (one verdict per claim of the
 seed), :mod:`~.sweep_table` (the ν sweep's geometry) and :mod:`~.run_geometry` (the geometry of
 the decoder each run acted through), and :mod:`~.report`, which puts them together: what
-``plot.py`` and ``reproduce.py`` write, and the marked tables of ``docs/``.
+``plot.py`` and ``reproduce.py`` write, and the marked tables of ``docs/``; beside them
+:mod:`~.doc_links`, the files under ``docs/`` that no document links.
 """

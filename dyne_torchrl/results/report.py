@@ -43,7 +43,7 @@ from dyne_torchrl.results.runs import Run, load_runs, shifted, truncated
 from dyne_torchrl.results.scores import run_score
 from dyne_torchrl.results.study import read_study_csv, study_summary
 from dyne_torchrl.results.sweep_table import read_sweep, sweep_table
-from dyne_torchrl.results.variants import ResultsError
+from dyne_torchrl.results.variants import ResultsError, variant_sort_key
 from dyne_torchrl.results.verdicts import (
     equivalence_table,
     parse_claims,
@@ -195,8 +195,10 @@ OPTION_TYPES: dict[str, Callable[[str], object]] = {
     "top": int,
     "versus": str,
     "figures": lambda text: text.split(","),
+    # Variant names hold commas and spaces (``iso-TD3 (ν_d=0.01)``), so they are ;-separated.
+    "variants": lambda text: [name.strip() for name in text.split(";") if name.strip()],
 }
-_COMMON = ("source", "env", "since", "until")
+_COMMON = ("source", "env", "variants", "since", "until")
 #: The options each kind of marked table takes (``source`` is required).
 TABLE_OPTIONS = {
     "curves": (*_COMMON, "steps", "interaction", "anchors"),
@@ -259,6 +261,20 @@ def marker_options(name: str, text: str) -> dict[str, object]:
     return {"kind": kind, **options}
 
 
+def runs_of_variants(
+    runs: Sequence[Run], variants: Sequence[str], sources: Sequence[str]
+) -> list[Run]:
+    """The runs of ``variants`` alone (a marker's ``variants=``: one curves file, several
+    tables of parts of it); a name that no run has is an error, not an empty row."""
+    held = {run.variant for run in runs}
+    if missing := [name for name in variants if name not in held]:
+        raise ResultsError(
+            f"variants={';'.join(missing)}: no such variant in {', '.join(sources)}; it holds "
+            f"{'; '.join(sorted(held, key=variant_sort_key))} (names are ;-separated)."
+        )
+    return [run for run in runs if run.variant in variants]
+
+
 def marked_table(options: dict[str, object], base: Path) -> str:
     """The text of a marked table: the runs of its curves files (relative to ``base``), then
     the table its kind makes of them."""
@@ -280,6 +296,8 @@ def marked_table(options: dict[str, object], base: Path) -> str:
     runs = load_runs([base / source for source in sources])
     if (env := options.pop("env", None)) is not None:
         runs = [run for run in runs if run.env == env]
+    if (variants := options.pop("variants", None)) is not None:
+        runs = runs_of_variants(runs, variants, sources)
     # At equal interaction since= and until= count env steps too, the embedding's included.
     if interaction := options.pop("interaction", False):
         runs = [shifted(run) for run in runs]

@@ -30,11 +30,12 @@ def test_td3_to_150k_reproduces_the_sweeps_td3_runs_over_their_first_50k_steps()
 def test_the_baselines_beside_new_runs_are_the_sweeps_rows():
     sweep = by_key("vertical_null_50k.csv")
     for name, variants in (
-        ("vertical_interaction.csv", {"DynE-TD3"}),
+        ("vertical_interaction.csv", {"DynE-TD3", "DynE-TD3 (null)"}),
         ("vertical_sac_25k.csv", {"TD3", "DynE-TD3"}),
     ):
         copied = [run for key, run in by_key(name).items() if key[1] in variants]
-        assert len(copied) == 10 * len(variants), name
+        # All of the sweep's runs of those variants (10 seeds; the null, 3 draws of each).
+        assert len(copied) == sum(key[1] in variants for key in sweep), name
         for run in copied:
             np.testing.assert_array_equal(run.returns, sweep[run_key(run)].returns)
             assert run.revision == sweep[run_key(run)].revision == "aa6f8c3"

@@ -101,6 +101,34 @@ def test_a_curves_table_can_count_interaction(doc):
     assert "TD3's at 0" in path.read_text()
 
 
+def test_a_marker_can_take_some_of_its_files_variants(doc):
+    root, path = doc
+    path.write_text(
+        "<!-- table:c kind=curves source=curves/v.csv steps=0,1000 'variants=TD3; iso-TD3' -->\n"
+        "<!-- /table:c -->\n"
+        f"<!-- table:n kind=null source=curves/v.csv reps={REPS} baseline=DynE-TD3 "
+        "'variants=iso-TD3;DynE-TD3;DynE-TD3 (null)' -->\n<!-- /table:n -->\n"
+    )
+    update_tables([path])
+    text = path.read_text()
+    runs = find_runs([root / "runs"])
+    some = [run for run in runs if run.variant in ("TD3", "iso-TD3")]
+    assert "From curves/v.csv: 6 runs" in text
+    assert markdown_table(learning_curves(some), [0, 1000]) in text
+    curves_part, null_part = text.split("<!-- table:n")
+    assert "| DynE-TD3 |" not in curves_part
+    # Without TD3 the null table has no TD3 row; with all of DynE-TD3's draws, the same effects.
+    nulls = [run for run in runs if run.variant != "TD3"]
+    assert null_table(nulls, reps=REPS) in null_part and "| TD3 |" not in null_part
+    path.write_text(
+        "<!-- table:c kind=curves source=curves/v.csv variants=TD4 -->\n<!-- /table:c -->\n"
+    )
+    with pytest.raises(
+        ResultsError, match=r"variants=TD4: no such variant in curves/v.csv; it holds TD3;"
+    ):
+        update_tables([path])
+
+
 def test_a_statistics_table_at_equal_interaction_scores_one_span_of_env_steps(tmp_path):
     # TD3 evaluated at raw steps 0-402k, DynE-TD3 at 0-2k after its 400k random steps: over env
     # steps 400k-402k TD3 scores its three evaluations there, DynE-TD3 its two after learning
