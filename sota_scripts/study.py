@@ -14,7 +14,11 @@ none (or is its short name). ``--jobs FILE --runs-dir DIR`` also writes the reru
 each kind (the best overall among them; none for ``iso=none``, DynE-TD3 itself) on the reported
 seeds as a job file for ``docs/experiments/lanes.sh``, one run a line in
 ``DIR/tuned_<kind>/seed<s>``, with ``--job-args`` (the sweep's budget) after the trial's settings.
-Bad input exits with status 2.
+``--ledger FILE`` keeps the record of a study in progress: the complete trials are added to FILE
+(a study CSV, committed as the study runs), and a trial that FILE holds must replay with its
+recorded settings and, once complete, its recorded result, to the last bit
+(``dyne_torchrl.results.study.merged_ledger``); trials whose directories are gone stay. With it,
+no complete trial yet is not an error. Bad input exits with status 2.
 
     python sota_scripts/study.py $RUNS/null26/study --out docs/study/nu_study --revision f8fa383 \
         --jobs $RUNS/null26/tuned.jobs --runs-dir $RUNS/null26
@@ -30,7 +34,9 @@ from dyne_torchrl.results.study import (
     best_by_kind,
     best_trial,
     markdown_table,
+    merged_ledger,
     read_study,
+    read_study_csv,
     write_study_csv,
 )
 from dyne_torchrl.results.study_plot import plot_study
@@ -55,6 +61,15 @@ def rerun_jobs(best: dict, runs_dir: Path, job_args: str = JOB_ARGS) -> list[str
     ]
 
 
+def record_ledger(trials, ledger: Path) -> None:
+    """Add the complete ``trials`` to the study ledger ``ledger`` (see the module's docstring)."""
+    recorded = read_study_csv(ledger) if ledger.is_file() else []
+    merged = merged_ledger(trials, recorded, ledger)
+    if merged:
+        write_study_csv(merged, ledger)
+    print(f"Ledger {ledger}: {len(merged)} complete trials ({len(merged) - len(recorded)} new)")
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("sweep_dir", type=Path, help="the study's hydra.sweep.dir")
@@ -68,6 +83,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--jobs", type=Path, help="write the best's reruns as a lanes.sh job file")
     parser.add_argument("--runs-dir", type=Path, help="where the reruns go (with --jobs)")
     parser.add_argument(
+        "--ledger", type=Path, help="a study CSV that records the complete trials as they end"
+    )
+    parser.add_argument(
         "--job-args",
         default=JOB_ARGS,
         help="overrides of every rerun after the trial's (default: %(default)s)",
@@ -78,7 +96,12 @@ def main(argv: list[str] | None = None) -> None:
     out = args.out or args.sweep_dir / "nu_study"
     try:
         trials = read_study(args.sweep_dir, args.revision)
+        if args.ledger is not None:
+            record_ledger(trials, args.ledger)
         best = best_trial(trials)
+        if best is None and args.ledger is not None:
+            print(f"No trial under {args.sweep_dir} is complete yet: nothing else to write.")
+            return
         if best is None:
             raise ResultsError(
                 f"No trial under {args.sweep_dir} is complete yet ("

@@ -41,6 +41,15 @@ trap 'rm -rf "$picked"' EXIT
 V=$RUNS/null26
 # The ν study's history and plot, once it has ended (Optuna's record is written last; study.py
 # checks the trials against it); RESULTS' study table and tuned claims read docs/study/.
+# While it runs, its ledger: each complete trial recorded as it ends, so that a study replayed on
+# a new machine (its trials are not skipped) is checked trial by trial against the record.
+shopt -s nullglob
+started=("$V"/study/trial*/eval.csv)
+shopt -u nullglob
+if [ ${#started[@]} -gt 0 ]; then
+  python sota_scripts/study.py "$V/study" --out "$picked/progress" --revision f8fa383 \
+    --ledger docs/experiments/nu_study_ledger.csv | grep '^Ledger'
+fi
 if [ -f "$V/study/optimization_results.yaml" ]; then
   python sota_scripts/study.py "$V/study" --out docs/study/nu_study --revision f8fa383 > /dev/null
   echo "study: $V/study -> docs/study/nu_study.{csv,png}"

@@ -314,6 +314,53 @@ def read_study_csv(path: str | os.PathLike) -> list[Trial]:
     return trials
 
 
+#: What a trial ran (its settings as the sampler drew them) and what it gave: a trial replayed
+#: on another machine must agree on the first, and once complete on the second, to the last bit.
+TRIAL_SETTINGS = ("kind", "target", "nu_d", "nu_e", "seed", "total_steps")
+TRIAL_RESULT = ("status", "evaluations", "score", "final_return", "revision")
+
+
+def _differs(trial: Trial, other: Trial, fields: Sequence[str]) -> list[str]:
+    """The ``fields`` in which two trials differ (NaN equal to NaN: an unused ν)."""
+
+    def same(a, b) -> bool:
+        nan = isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b)
+        return nan or a == b
+
+    return [f for f in fields if not same(getattr(trial, f), getattr(other, f))]
+
+
+def merged_ledger(trials: Sequence[Trial], ledger: Sequence[Trial], path: Path) -> list[Trial]:
+    """The ledger of a study in progress (``path``, a study CSV holding its complete trials):
+    ``ledger``'s trials, and those of ``trials`` (read from the sweep directory) that are
+    complete and not in it yet, in trial order. The study replays its trials in order (a seeded
+    sampler, exact runs), so a trial here that the ledger holds, finished or not, must have the
+    settings it records, and a complete one its result too, to the last bit: else a
+    :class:`ResultsError` naming both before anything is written, since that study is not the
+    one recorded. A trial of the ledger whose directory is gone (a new machine) stays."""
+    recorded = {trial.number: trial for trial in ledger}
+    for trial in trials:
+        old = recorded.get(trial.number)
+        if old is None:
+            if trial.complete:
+                recorded[trial.number] = trial
+            continue
+        fields = _differs(trial, old, TRIAL_SETTINGS)
+        if trial.complete:
+            fields += _differs(trial, old, TRIAL_RESULT)
+        if fields:
+            shown = "; ".join(
+                f"{f} {getattr(trial, f)!r} here, {getattr(old, f)!r} recorded" for f in fields
+            )
+            raise ResultsError(
+                f"trial {trial.number} ({trial.run_dir}) is not the trial {path} records ({shown})"
+                ": this sweep directory replays another study (another sampler seed, search "
+                "space or code revision) or a trial's run changed. Give the study's own sweep "
+                "directory and code, or move the ledger aside to start a new one."
+            )
+    return sorted(recorded.values(), key=_trial_order)
+
+
 def _trial_problem(trial: Trial, before: Sequence[Trial]) -> str:
     """What makes ``trial`` a row no study writes ("" if nothing)."""
     if trial.kind != "none" and trial.kind not in ISO_NAMES:

@@ -287,3 +287,63 @@ def test_the_script_refuses_bad_input_with_status_2(tmp_path, capsys, make, mess
     assert exit_.value.code == 2
     assert re.search(message, capsys.readouterr().err)
     assert not (tmp_path / "nu_study.csv").exists()
+
+
+def test_the_ledger_keeps_complete_trials_and_refuses_a_study_that_replays_otherwise(
+    tmp_path, capsys
+):
+    sweep, ledger = tmp_path / "study", tmp_path / "ledger.csv"
+    done = [(0, -9.0), (100, -4.0), (200, -3.0), (300, -2.0)]
+    write_trial(sweep, 0, done, nu_d=0.0123)
+    write_trial(sweep, 1, done[:2], kind="iso")  # still running: not in the ledger yet
+    argv = [str(sweep), "--out", str(tmp_path / "progress"), "--ledger", str(ledger)]
+    script_module("study").main(argv)
+    assert "Ledger " in capsys.readouterr().out
+    first = read_study_csv(ledger)
+    assert [t.number for t in first] == [0] and first[0].score == -3.0
+    # A new machine: trial 0's directory is gone, the study replays from the start. A replayed
+    # trial that has not finished yet only has to agree on its settings; once both trials end,
+    # trial 0 must score as recorded and trial 1 joins.
+    for name in ("trial0", "trial1"):
+        for path in sorted((sweep / name).rglob("*"), reverse=True):
+            path.rmdir() if path.is_dir() else path.unlink()
+        (sweep / name).rmdir()
+    write_trial(sweep, 0, done[:1], nu_d=0.0123)
+    script_module("study").main(argv)
+    assert "No trial under" in capsys.readouterr().out  # none complete here: not an error
+    assert read_study_csv(ledger) == first
+    (sweep / "trial0" / "eval.csv").unlink()
+    write_eval_log(sweep / "trial0", done)
+    write_trial(sweep, 1, done, kind="iso")
+    script_module("study").main(argv)
+    assert [t.number for t in read_study_csv(ledger)] == [0, 1]
+    assert read_study_csv(ledger)[0] == first[0]
+
+
+@pytest.mark.parametrize(
+    ("history", "nu_d", "message"),
+    [
+        (None, 0.02, r"nu_d 0\.02 here, 0\.0123 recorded"),  # another draw, not yet run
+        (
+            [(0, -9.0), (100, -4.0), (200, -3.5), (300, -2.0)],
+            0.0123,
+            r"score -3\.16+\d* here, -3\.0 recorded",
+        ),
+    ],
+    ids=["other settings", "other result"],
+)
+def test_a_replay_that_is_not_the_recorded_study_is_refused(
+    tmp_path, capsys, history, nu_d, message
+):
+    ledger = tmp_path / "ledger.csv"
+    write_trial(tmp_path / "a", 0, [(0, -9.0), (100, -4.0), (200, -3.0), (300, -2.0)], nu_d=0.0123)
+    write_study_csv(read_study(tmp_path / "a"), ledger)
+    before = ledger.read_text()
+    write_trial(tmp_path / "b", 0, history, nu_d=nu_d)
+    argv = [str(tmp_path / "b"), "--out", str(tmp_path / "progress"), "--ledger", str(ledger)]
+    with pytest.raises(SystemExit) as exit_:
+        script_module("study").main(argv)
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert re.search(message, err) and "replays another study" in err
+    assert ledger.read_text() == before
