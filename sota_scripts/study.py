@@ -14,9 +14,10 @@ none (or is its short name). ``--jobs FILE --runs-dir DIR`` also writes the reru
 each kind (the best overall among them; none for ``iso=none``, DynE-TD3 itself) on the reported
 seeds as a job file for ``docs/experiments/lanes.sh``, one run a line in
 ``DIR/tuned_<kind>/seed<s>``, with ``--job-args`` (the sweep's budget) after the trial's settings.
-``--ledger FILE`` keeps the record of a study in progress: the complete trials are added to FILE
-(a study CSV, committed as the study runs), and a trial that FILE holds must replay with its
-recorded settings and, once complete, its recorded result, to the last bit
+``--ledger FILE`` keeps the record of a study in progress: the trials complete by then are added
+to FILE (a study CSV of complete trials, committed as the study runs), and a trial that FILE holds
+must replay with its recorded settings (and code revision) and, once complete, its recorded result
+(status, evaluations, score, final return), to the last bit
 (``dyne_torchrl.results.study.merged_ledger``); trials whose directories are gone stay. With it,
 no complete trial yet is not an error. Bad input exits with status 2.
 
@@ -61,10 +62,16 @@ def rerun_jobs(best: dict, runs_dir: Path, job_args: str = JOB_ARGS) -> list[str
     ]
 
 
-def record_ledger(trials, ledger: Path) -> None:
+def record_ledger(trials, ledger: Path, sweep_dir: Path) -> None:
     """Add the complete ``trials`` to the study ledger ``ledger`` (see the module's docstring)."""
-    recorded = read_study_csv(ledger) if ledger.is_file() else []
-    merged = merged_ledger(trials, recorded, ledger)
+    try:
+        recorded = read_study_csv(ledger) if ledger.is_file() else []
+    except ResultsError as err:  # its own fix would write a new file, dropping lost trials
+        raise ResultsError(
+            f"{err} As a ledger, restore {ledger} from git (git checkout -- {ledger}) instead: "
+            "written anew it would lose the trials whose directories are gone."
+        ) from err
+    merged = merged_ledger(trials, recorded, ledger, sweep_dir)
     if merged:
         write_study_csv(merged, ledger)
     print(f"Ledger {ledger}: {len(merged)} complete trials ({len(merged) - len(recorded)} new)")
@@ -97,7 +104,7 @@ def main(argv: list[str] | None = None) -> None:
     try:
         trials = read_study(args.sweep_dir, args.revision)
         if args.ledger is not None:
-            record_ledger(trials, args.ledger)
+            record_ledger(trials, args.ledger, args.sweep_dir)
         best = best_trial(trials)
         if best is None and args.ledger is not None:
             print(f"No trial under {args.sweep_dir} is complete yet: nothing else to write.")

@@ -9,7 +9,8 @@
 # are merged into (--merge): a run whose directory is gone (finished on an earlier machine) keeps
 # its committed rows, and a run here must reproduce its committed curve to the last bit. The runs
 # that finished and that a curves file now holds are added to docs/experiments/finished.txt,
-# which lanes.sh skips on a new machine.
+# which lanes.sh skips on a new machine; the ν study's complete trials to its ledger,
+# docs/experiments/nu_study_ledger.csv (study.py --ledger), which its replay must match.
 #   RUNS=$HOME/runs bash docs/experiments/refresh_docs.sh
 set -euo pipefail
 RUNS=${RUNS:?set RUNS, e.g. RUNS=$HOME/runs}
@@ -41,10 +42,11 @@ trap 'rm -rf "$picked"' EXIT
 V=$RUNS/null26
 # The ν study's history and plot, once it has ended (Optuna's record is written last; study.py
 # checks the trials against it); RESULTS' study table and tuned claims read docs/study/.
-# While it runs, its ledger: each complete trial recorded as it ends, so that a study replayed on
-# a new machine (its trials are not skipped) is checked trial by trial against the record.
+# While it runs, its ledger: the trials complete by now recorded, so that a study replayed on a
+# new machine (its trials are not skipped) is checked trial by trial against the record (a trial's
+# settings as soon as it has started, its result once complete; a difference stops this script).
 shopt -s nullglob
-started=("$V"/study/trial*/eval.csv)
+started=("$V"/study/trial*/.hydra/config.yaml)
 shopt -u nullglob
 if [ ${#started[@]} -gt 0 ]; then
   python sota_scripts/study.py "$V/study" --out "$picked/progress" --revision f8fa383 \

@@ -330,14 +330,24 @@ def _differs(trial: Trial, other: Trial, fields: Sequence[str]) -> list[str]:
     return [f for f in fields if not same(getattr(trial, f), getattr(other, f))]
 
 
-def merged_ledger(trials: Sequence[Trial], ledger: Sequence[Trial], path: Path) -> list[Trial]:
+def merged_ledger(
+    trials: Sequence[Trial], ledger: Sequence[Trial], path: Path, sweep_dir: Path
+) -> list[Trial]:
     """The ledger of a study in progress (``path``, a study CSV holding its complete trials):
-    ``ledger``'s trials, and those of ``trials`` (read from the sweep directory) that are
-    complete and not in it yet, in trial order. The study replays its trials in order (a seeded
-    sampler, exact runs), so a trial here that the ledger holds, finished or not, must have the
-    settings it records, and a complete one its result too, to the last bit: else a
-    :class:`ResultsError` naming both before anything is written, since that study is not the
-    one recorded. A trial of the ledger whose directory is gone (a new machine) stays."""
+    ``ledger``'s trials, and those of ``trials`` (read from ``sweep_dir``) that are complete and
+    not in it yet, in trial order. The study replays its trials in order (a seeded sampler,
+    exact runs), so a trial here that the ledger holds, finished or not, must have the settings
+    it records (and, once it has evaluations, its code revision), and a complete one its result
+    too, to the last bit: else a :class:`ResultsError` naming both before anything is written,
+    since that study is not the one recorded. A trial of the ledger whose directory is gone (a
+    new machine) stays; a ledger row that is not a complete trial is refused (no ledger is
+    written with one)."""
+    restore = f"restore {path} from git (git checkout -- {path}); do not write it anew"
+    if unfinished := [trial.number for trial in ledger if not trial.complete]:
+        raise ResultsError(
+            f"{path} holds trials that are not complete ({unfinished}): it is not a ledger that "
+            f"study.py --ledger wrote (a ledger holds complete trials only); {restore}."
+        )
     recorded = {trial.number: trial for trial in ledger}
     for trial in trials:
         old = recorded.get(trial.number)
@@ -348,15 +358,18 @@ def merged_ledger(trials: Sequence[Trial], ledger: Sequence[Trial], path: Path) 
         fields = _differs(trial, old, TRIAL_SETTINGS)
         if trial.complete:
             fields += _differs(trial, old, TRIAL_RESULT)
+        elif trial.evaluations:  # its eval.csv names its code: the wrong code shows early
+            fields += _differs(trial, old, ("revision",))
         if fields:
             shown = "; ".join(
                 f"{f} {getattr(trial, f)!r} here, {getattr(old, f)!r} recorded" for f in fields
             )
             raise ResultsError(
-                f"trial {trial.number} ({trial.run_dir}) is not the trial {path} records ({shown})"
-                ": this sweep directory replays another study (another sampler seed, search "
-                "space or code revision) or a trial's run changed. Give the study's own sweep "
-                "directory and code, or move the ledger aside to start a new one."
+                f"trial {trial.number} ({Path(sweep_dir) / trial.run_dir}) is not the trial "
+                f"{path} records ({shown}): this sweep replays another study (another sampler "
+                "seed, search space or code revision), or the trial's run came out otherwise "
+                "(other packages or another CPU?). Run the study from its recorded code and "
+                "venv; move the ledger aside only to start a new study on purpose."
             )
     return sorted(recorded.values(), key=_trial_order)
 

@@ -347,3 +347,34 @@ def test_a_replay_that_is_not_the_recorded_study_is_refused(
     err = capsys.readouterr().err
     assert re.search(message, err) and "replays another study" in err
     assert ledger.read_text() == before
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (
+            lambda text: text.replace(",complete,", ",incomplete: 2 of 4 evaluations,").replace(
+                ",-3.0,-2.0,", ",,,"
+            ),
+            r"holds trials that are not complete \(\[0\]\).*git checkout -- ",
+        ),
+        (
+            lambda text: text.replace(",complete,", ",complete,extra,"),
+            r"cells expected.*git checkout",
+        ),
+    ],
+    ids=["an unfinished row", "a corrupt row"],
+)
+def test_a_ledger_that_study_py_did_not_write_is_refused_with_the_fix(
+    tmp_path, capsys, edit, message
+):
+    ledger = tmp_path / "ledger.csv"
+    write_trial(tmp_path / "a", 0, [(0, -9.0), (100, -4.0), (200, -3.0), (300, -2.0)])
+    write_study_csv(read_study(tmp_path / "a"), ledger)
+    ledger.write_text(edit(ledger.read_text()))
+    before = ledger.read_text()
+    argv = [str(tmp_path / "a"), "--out", str(tmp_path / "progress"), "--ledger", str(ledger)]
+    with pytest.raises(SystemExit) as exit_:
+        script_module("study").main(argv)
+    assert exit_.value.code == 2 and re.search(message, capsys.readouterr().err)
+    assert ledger.read_text() == before
