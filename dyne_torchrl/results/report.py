@@ -285,7 +285,8 @@ def marked_table(options: dict[str, object], base: Path) -> str:
         return f"From {', '.join(sources)}. " + sweep_table(rows)
     if kind == "study":
         trials = [trial for source in sources for trial in read_study_csv(base / source)]
-        return f"From {', '.join(sources)}. " + study_summary(trials, options.get("top", 10))
+        # The summary opens with its table, which markdown renders only from a line of its own.
+        return f"From {', '.join(sources)}.\n\n" + study_summary(trials, options.get("top", 10))
     if kind == "geometry":
         rows = [row for source in sources for row in read_geometry(base / source)]
         if (env := options.pop("env", None)) is not None:

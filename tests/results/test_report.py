@@ -181,7 +181,8 @@ def test_a_study_table_and_its_tuned_claims(doc):
     )
     update_tables([path])
     text = path.read_text()
-    assert f"From study/nu_study.csv. {study_summary(trials, 1)}\n<!-- /table:s -->" in text
+    # The summary's table starts a line (markdown renders no table after text on its line).
+    assert f"From study/nu_study.csv.\n\n{study_summary(trials, 1)}\n<!-- /table:s -->" in text
     claims = [
         Claim("iso-TD3", "Fig. 4"),  # the typed claims first, then the study's
         Claim("iso-TD3 (ν_d=0.02)", "tuned iso (study trial 0, best overall)"),
