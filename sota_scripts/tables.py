@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> None:
     unreached = [] if args.files else unreached_files(DOCS, ENTRY_POINTS)
     for path in unreached:
         print(
-            f"unreached: {path}: no link from {' or '.join(p.name for p in ENTRY_POINTS)} leads "
+            f"unreached: {path.relative_to(ROOT)}: no link from {' or '.join(p.name for p in ENTRY_POINTS)} leads "
             "to it; link it from the section it belongs to, or delete it"
         )
     if (args.check and changed) or stale or unreached:
