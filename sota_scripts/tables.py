@@ -63,10 +63,11 @@ def main(argv: list[str] | None = None) -> None:
     for path, heading, interval in stale:
         print(f"stale: {path}: {heading}: {interval} is in no marked table; copy it anew")
     unreached = [] if args.files else unreached_files(DOCS, ENTRY_POINTS)
+    starts = " or ".join(path.name for path in ENTRY_POINTS)
     for path in unreached:
         print(
-            f"unreached: {path.relative_to(ROOT)}: no link from {' or '.join(p.name for p in ENTRY_POINTS)} leads "
-            "to it; link it from the section it belongs to, or delete it"
+            f"unreached: {path.relative_to(ROOT)}: no link from {starts} leads to it; link it "
+            "from the section it belongs to, or delete it"
         )
     if (args.check and changed) or stale or unreached:
         raise SystemExit(1)
