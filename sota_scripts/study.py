@@ -2,6 +2,7 @@
 
     python sota_scripts/study.py multirun/nu_study --out docs/study/nu_study
     python sota_scripts/study.py SWEEP_DIR --out docs/study/nu_study --revision aa6f8c3
+    python sota_scripts/study.py docs/study/nu_study.csv --jobs tuned.jobs --runs-dir DIR
 
 Reads every trial under SWEEP_DIR (the study's ``hydra.sweep.dir``;
 ``dyne_torchrl.results.study``), its settings and its score as the study computed it (the mean
@@ -19,7 +20,11 @@ to FILE (a study CSV of complete trials, committed as the study runs), and a tri
 must replay with its recorded settings (and code revision) and, once complete, its recorded result
 (status, evaluations, score, final return), to the last bit
 (``dyne_torchrl.results.study.merged_ledger``); trials whose directories are gone stay. With it,
-no complete trial yet is not an error. Bad input exits with status 2.
+no complete trial yet is not an error. In place of SWEEP_DIR, a study CSV that this script
+wrote (``docs/study/nu_study.csv``): the ended study read back from its history, e.g. for the
+reruns' job file on a machine that no longer holds the trials; then the CSV and plot are written
+only with ``--out``, and ``--ledger`` and ``--revision`` have no use (the CSV records each trial's
+revision). Bad input exits with status 2.
 
     python sota_scripts/study.py $RUNS/null26/study --out docs/study/nu_study --revision f8fa383 \
         --jobs $RUNS/null26/tuned.jobs --runs-dir $RUNS/null26
@@ -79,7 +84,11 @@ def record_ledger(trials, ledger: Path, sweep_dir: Path) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("sweep_dir", type=Path, help="the study's hydra.sweep.dir")
+    parser.add_argument(
+        "sweep_dir",
+        type=Path,
+        help="the study's hydra.sweep.dir, or a study CSV this script wrote (the ended study)",
+    )
     parser.add_argument(
         "--out",
         type=Path,
@@ -100,9 +109,21 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if (args.jobs is None) != (args.runs_dir is None):
         parser.error("--jobs and --runs-dir go together")
-    out = args.out or args.sweep_dir / "nu_study"
+    # A file is the history of an ended study: read back as it was written, never rewritten.
+    from_csv = args.sweep_dir.is_file()
+    if from_csv and args.ledger is not None:
+        parser.error("--ledger records a study as it runs: give its sweep directory, not a CSV")
+    if from_csv and args.revision:
+        parser.error("--revision names the trials of a sweep directory; a study CSV records each")
+    out = args.out or (None if from_csv else args.sweep_dir / "nu_study")
+    if out is not None and out.with_name(out.name + ".csv").resolve() == args.sweep_dir.resolve():
+        parser.error(f"--out {out} would write over its input {args.sweep_dir}: name another path")
     try:
-        trials = read_study(args.sweep_dir, args.revision)
+        trials = (
+            read_study_csv(args.sweep_dir)
+            if from_csv
+            else read_study(args.sweep_dir, args.revision)
+        )
         if args.ledger is not None:
             record_ledger(trials, args.ledger, args.sweep_dir)
         best = best_trial(trials)
@@ -115,8 +136,9 @@ def main(argv: list[str] | None = None) -> None:
                 + "; ".join(f"trial {t.number}: {t.status}" for t in trials)
                 + "): wait for the first to finish (each trial's dyne_td3.log shows its progress)."
             )
-        csv_file = write_study_csv(trials, out.with_name(out.name + ".csv"))
-        png = plot_study(trials, out.with_name(out.name + ".png"))
+        if out is not None:
+            csv_file = write_study_csv(trials, out.with_name(out.name + ".csv"))
+            png = plot_study(trials, out.with_name(out.name + ".png"))
     except ResultsError as err:
         print(f"error: {err}", file=sys.stderr)
         raise SystemExit(2) from err
@@ -132,7 +154,8 @@ def main(argv: list[str] | None = None) -> None:
         f"anything into it, e.g.\n  python sota_scripts/dyne_td3.py -m {best.overrides()} "
         f"seed={REPORTED_SEEDS}"
     )
-    print(f"\nWrote {csv_file} and {png}")
+    if out is not None:
+        print(f"\nWrote {csv_file} and {png}")
     if args.jobs is not None:
         lines = rerun_jobs(best_by_kind(trials), args.runs_dir, args.job_args)
         args.jobs.parent.mkdir(parents=True, exist_ok=True)

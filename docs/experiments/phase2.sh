@@ -47,13 +47,20 @@ jobs=$OUT/phase2.jobs
   rc=$?
   log "end phase2 lanes rc=$rc (non-zero: a job failed, see its line above)" )
 # The study runs from the code that has its search space (iso.target in {decoder, both}).
+# Ended on an earlier machine (its history committed as docs/study/nu_study.csv, copied to
+# COMMITTED_STUDY, and its trials gone): not run again (3-4 h); tuned26.sh reads that history.
 STUDY_CODE=${STUDY_CODE:?set STUDY_CODE to the frozen copy of the study commit}
-( . "$RUNS/venv2/bin/activate" && cd "$STUDY_CODE" || exit 1
-  log "start study ($STUDY_CODE)"
-  python sota_scripts/dyne_td3.py -m "${common[@]}" hydra/sweeper=optuna_nu hydra.sweeper.n_jobs=2 \
-    seed=100 total_steps=25000 "hydra.sweep.dir=$OUT/study" 'hydra.sweep.subdir=trial${hydra.job.num}' \
-    >> "$OUT/study.log" 2>&1
-  rc=$?
-  log "end study rc=$rc" )
+committed_study=${COMMITTED_STUDY:-$RUNS/committed/nu_study.csv}
+if [ ! -d "$OUT/study" ] && [ -f "$committed_study" ]; then
+  log "study: ended on an earlier machine ($committed_study), not run again"
+else
+  ( . "$RUNS/venv2/bin/activate" && cd "$STUDY_CODE" || exit 1
+    log "start study ($STUDY_CODE)"
+    python sota_scripts/dyne_td3.py -m "${common[@]}" hydra/sweeper=optuna_nu hydra.sweeper.n_jobs=2 \
+      seed=100 total_steps=25000 "hydra.sweep.dir=$OUT/study" 'hydra.sweep.subdir=trial${hydra.job.num}' \
+      >> "$OUT/study.log" 2>&1
+    rc=$?
+    log "end study rc=$rc" )
+fi
 
 log "phase2 done"

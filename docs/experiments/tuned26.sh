@@ -3,7 +3,8 @@
 # the reported seeds 0-9, which no trial used, from the sweep's code (aa6f8c3), so that they sit
 # beside DynE-TD3 and its null on those seeds; two lanes. The study's history and plot go to
 # $OUT/nu_study.{csv,png} (a session copies them to docs/study/). study.py comes from a frozen
-# checkout of the main commit that has --jobs ($RUNS/code_tools), run with venv2's packages.
+# checkout of a main commit that has --jobs and reads a study CSV ($RUNS/code_tools), run with
+# venv2's packages.
 # Resumable: rerun (the job file is written again from the same study, the runs resume).
 set -uo pipefail
 # RUNS: the folder outside the repository that holds the frozen code copies, venvs, cache, outputs.
@@ -12,10 +13,17 @@ OUT=$RUNS/null26
 TOOLS=${TOOLS:-$RUNS/code_tools}
 export OMP_NUM_THREADS=1 MUJOCO_GL=egl DYNE_CACHE=$RUNS/cache LOG=$OUT/driver.log
 log() { echo "$(date -u +%FT%TZ) $*" >> "$LOG"; }
+# The study's trials, or where they are gone (it ended on an earlier machine: phase2.sh did not
+# run it again) its committed history, COMMITTED_STUDY: the same best of each kind, the same jobs.
+committed_study=${COMMITTED_STUDY:-$RUNS/committed/nu_study.csv}
+if [ ! -d "$OUT/study" ] && [ -f "$committed_study" ]; then
+  study=("$committed_study")
+else
+  study=("$OUT/study" --out "$OUT/nu_study" --revision f8fa383)
+fi
 ( . "$RUNS/venv2/bin/activate" || exit 1
   # PYTHONPATH first: the frozen checkout's package, not the one venv2 installed.
-  PYTHONPATH=$TOOLS python "$TOOLS/sota_scripts/study.py" "$OUT/study" --out "$OUT/nu_study" \
-    --revision f8fa383 \
+  PYTHONPATH=$TOOLS python "$TOOLS/sota_scripts/study.py" "${study[@]}" \
     --jobs "$OUT/tuned.jobs" --runs-dir "$OUT" >> "$OUT/tuned.log" 2>&1 ) || {
   log "tuned: study.py failed, see $OUT/tuned.log"; exit 1; }
 ( . "$RUNS/venv/bin/activate" && cd "$RUNS/code_aa6f8c3" || exit 1

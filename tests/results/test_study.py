@@ -269,6 +269,34 @@ def test_the_script_writes_the_reruns_of_the_best_of_each_kind(tmp_path, capsys)
     assert "iso=log iso.target=both iso.decoder_coeff=0.0123" in lines[19]
 
 
+def test_the_reruns_from_the_committed_history_are_those_from_the_trials(tmp_path, capsys):
+    """On a machine without the trials (a new one), the reruns come from the study's CSV."""
+    sweep = tmp_path / "sweep"
+    write_trial(sweep, 0, [(0, -9.0), (100, -4.0), (200, -3.0), (300, -2.0)], nu_d=0.0123)
+    write_trial(sweep, 1, [(0, -9.0), (100, -8.0), (200, -7.0), (300, -6.0)], kind="iso")
+    write_trial(sweep, 2, [(0, -9.0), (100, -9.0), (200, -9.0), (300, -9.0)], kind="iso", nu_d=0.5)
+    study = script_module("study")
+    from_trials, from_csv = tmp_path / "a.jobs", tmp_path / "b.jobs"
+    history = tmp_path / "docs" / "nu_study"
+    study.main([str(sweep), "--out", str(history), "--jobs", str(from_trials), "--runs-dir", "/r"])
+    csv_file = history.with_name("nu_study.csv")
+    written = csv_file.read_bytes()
+    study.main([str(csv_file), "--jobs", str(from_csv), "--runs-dir", "/r"])
+    assert from_csv.read_text() == from_trials.read_text()
+    assert "iso.decoder_coeff=0.001 " in from_csv.read_text()  # trial 1, iso's best, not 2
+    assert csv_file.read_bytes() == written  # read, not rewritten
+    assert "Best overall (trial 0, score -3.00)" in capsys.readouterr().out
+    for extra, message in (
+        (["--ledger", str(tmp_path / "l.csv")], "give its sweep directory, not a CSV"),
+        (["--revision", "abc1234"], "a study CSV records each"),
+        (["--out", str(history)], "would write over its input"),
+    ):
+        with pytest.raises(SystemExit) as exit_:
+            study.main([str(csv_file), *extra])
+        assert exit_.value.code == 2 and message in capsys.readouterr().err
+    assert csv_file.read_bytes() == written
+
+
 @pytest.mark.parametrize(
     ("make", "message"),
     [
