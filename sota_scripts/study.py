@@ -37,6 +37,7 @@ import sys
 from pathlib import Path
 
 from dyne_torchrl.results.study import (
+    Trial,
     best_by_kind,
     best_trial,
     markdown_table,
@@ -67,6 +68,23 @@ def rerun_jobs(best: dict, runs_dir: Path, job_args: str = JOB_ARGS) -> list[str
     ]
 
 
+def ended_history(path: Path) -> list[Trial]:
+    """The trials of an ended study's CSV (``write_study_csv``'s), refused when it was written
+    while the study ran (a trial not started or cut short: its best is not the study's)."""
+    trials = read_study_csv(path)
+    running = [t for t in trials if t.status.startswith(("not started", "incomplete"))]
+    if running:
+        raise ResultsError(
+            f"{path} was written while its study ran ("
+            + "; ".join(f"trial {t.number}: {t.status}" for t in running)
+            + "): write it again from the sweep directory once the study has ended "
+            "(its optimization_results.yaml written)."
+        )
+    if best_trial(trials) is None:
+        raise ResultsError(f"{path} holds no complete trial: it is not an ended study's history.")
+    return trials
+
+
 def record_ledger(trials, ledger: Path, sweep_dir: Path) -> None:
     """Add the complete ``trials`` to the study ledger ``ledger`` (see the module's docstring)."""
     try:
@@ -92,7 +110,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--out",
         type=Path,
-        help="path of the CSV and PNG, without suffix (default: SWEEP_DIR/nu_study)",
+        help="path of the CSV and PNG, without suffix (default: SWEEP_DIR/nu_study; none for a "
+        "study CSV)",
     )
     parser.add_argument("--top", type=int, default=10, help="rows of the table (%(default)s)")
     parser.add_argument("--revision", default="", help="the code revision of the trials")
@@ -111,6 +130,8 @@ def main(argv: list[str] | None = None) -> None:
         parser.error("--jobs and --runs-dir go together")
     # A file is the history of an ended study: read back as it was written, never rewritten.
     from_csv = args.sweep_dir.is_file()
+    if args.sweep_dir.suffix == ".csv" and not from_csv:
+        parser.error(f"{args.sweep_dir}: no such study CSV (study.py writes one with --out)")
     if from_csv and args.ledger is not None:
         parser.error("--ledger records a study as it runs: give its sweep directory, not a CSV")
     if from_csv and args.revision:
@@ -120,9 +141,7 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"--out {out} would write over its input {args.sweep_dir}: name another path")
     try:
         trials = (
-            read_study_csv(args.sweep_dir)
-            if from_csv
-            else read_study(args.sweep_dir, args.revision)
+            ended_history(args.sweep_dir) if from_csv else read_study(args.sweep_dir, args.revision)
         )
         if args.ledger is not None:
             record_ledger(trials, args.ledger, args.sweep_dir)

@@ -47,12 +47,13 @@ jobs=$OUT/phase2.jobs
   rc=$?
   log "end phase2 lanes rc=$rc (non-zero: a job failed, see its line above)" )
 # The study runs from the code that has its search space (iso.target in {decoder, both}).
-# Ended on an earlier machine (its history committed as docs/study/nu_study.csv, copied to
-# COMMITTED_STUDY, and its trials gone): not run again (3-4 h); tuned26.sh reads that history.
+# Once it has ended, its history is committed (docs/study/nu_study.csv, copied to COMMITTED_STUDY):
+# then it is not run again (3-4 h on a new machine), and tuned26.sh reads that history where the
+# trials are gone or unfinished here.
 STUDY_CODE=${STUDY_CODE:?set STUDY_CODE to the frozen copy of the study commit}
 committed_study=${COMMITTED_STUDY:-$RUNS/committed/nu_study.csv}
-if [ ! -d "$OUT/study" ] && [ -f "$committed_study" ]; then
-  log "study: ended on an earlier machine ($committed_study), not run again"
+if [ -f "$committed_study" ]; then
+  log "study: ended, its history in $committed_study; not run again"
 else
   ( . "$RUNS/venv2/bin/activate" && cd "$STUDY_CODE" || exit 1
     log "start study ($STUDY_CODE)"

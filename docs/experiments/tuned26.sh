@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Issue 26, after phase2.sh's study: the best configuration of each kind (study.py --jobs) rerun on
 # the reported seeds 0-9, which no trial used, from the sweep's code (aa6f8c3), so that they sit
-# beside DynE-TD3 and its null on those seeds; two lanes. The study's history and plot go to
-# $OUT/nu_study.{csv,png} (a session copies them to docs/study/). study.py comes from a frozen
+# beside DynE-TD3 and its null on those seeds; two lanes. From the study's trials, its history and
+# plot also go to $OUT/nu_study.{csv,png} (refresh_docs.sh writes docs/study/). study.py comes from a frozen
 # checkout of a main commit that has --jobs and reads a study CSV ($RUNS/code_tools), run with
 # venv2's packages.
 # Resumable: rerun (the job file is written again from the same study, the runs resume).
@@ -13,10 +13,11 @@ OUT=$RUNS/null26
 TOOLS=${TOOLS:-$RUNS/code_tools}
 export OMP_NUM_THREADS=1 MUJOCO_GL=egl DYNE_CACHE=$RUNS/cache LOG=$OUT/driver.log
 log() { echo "$(date -u +%FT%TZ) $*" >> "$LOG"; }
-# The study's trials, or where they are gone (it ended on an earlier machine: phase2.sh did not
-# run it again) its committed history, COMMITTED_STUDY: the same best of each kind, the same jobs.
+# The ended study's trials (Optuna's record written last), or where they are not here (it ended
+# on an earlier machine: phase2.sh does not run it again) its committed history, COMMITTED_STUDY:
+# the same best of each kind, the same jobs. With neither, study.py says what is missing.
 committed_study=${COMMITTED_STUDY:-$RUNS/committed/nu_study.csv}
-if [ ! -d "$OUT/study" ] && [ -f "$committed_study" ]; then
+if [ ! -f "$OUT/study/optimization_results.yaml" ] && [ -f "$committed_study" ]; then
   study=("$committed_study")
 else
   study=("$OUT/study" --out "$OUT/nu_study" --revision f8fa383)

@@ -270,31 +270,56 @@ def test_the_script_writes_the_reruns_of_the_best_of_each_kind(tmp_path, capsys)
 
 
 def test_the_reruns_from_the_committed_history_are_those_from_the_trials(tmp_path, capsys):
-    """On a machine without the trials (a new one), the reruns come from the study's CSV."""
+    """On a machine without the trials (a new one), the reruns come from the study's CSV: the
+    same best of each kind to the last digit of ν, the CSV read and never rewritten."""
     sweep = tmp_path / "sweep"
+    nu = 3.563491324493146e-05  # trial 8's: a ν that a short float format would change
     write_trial(sweep, 0, [(0, -9.0), (100, -4.0), (200, -3.0), (300, -2.0)], nu_d=0.0123)
-    write_trial(sweep, 1, [(0, -9.0), (100, -8.0), (200, -7.0), (300, -6.0)], kind="iso")
-    write_trial(sweep, 2, [(0, -9.0), (100, -9.0), (200, -9.0), (300, -9.0)], kind="iso", nu_d=0.5)
+    write_trial(sweep, 1, [(0, -9.0), (100, -7.0), (200, -7.0), (300, -7.0)], kind="iso", nu_d=nu)
+    # iso's runner-up by 3e-9: a score rounded on the way through the CSV would tie or swap them.
+    late = [(0, -9.0), (100, -7.000000003), (200, -7.0), (300, -7.0)]
+    write_trial(sweep, 2, late, kind="iso", nu_d=3.563491324493147e-05)
     study = script_module("study")
     from_trials, from_csv = tmp_path / "a.jobs", tmp_path / "b.jobs"
     history = tmp_path / "docs" / "nu_study"
     study.main([str(sweep), "--out", str(history), "--jobs", str(from_trials), "--runs-dir", "/r"])
+    capsys.readouterr()
+    history.with_name("nu_study.png").unlink()  # the CSV's copy alone, as docs/ commits it
     csv_file = history.with_name("nu_study.csv")
-    written = csv_file.read_bytes()
+    written, inode = csv_file.read_bytes(), csv_file.stat().st_ino
     study.main([str(csv_file), "--jobs", str(from_csv), "--runs-dir", "/r"])
     assert from_csv.read_text() == from_trials.read_text()
-    assert "iso.decoder_coeff=0.001 " in from_csv.read_text()  # trial 1, iso's best, not 2
-    assert csv_file.read_bytes() == written  # read, not rewritten
-    assert "Best overall (trial 0, score -3.00)" in capsys.readouterr().out
+    assert f"iso=iso iso.target=both iso.decoder_coeff={nu:g} " in from_csv.read_text()
+    assert "Best of iso=iso (trial 1, score -7.00)" in capsys.readouterr().out
+    assert csv_file.stat().st_ino == inode and csv_file.read_bytes() == written  # not rewritten
+    alias = tmp_path / "docs" / ".." / "docs" / "nu_study"
     for extra, message in (
         (["--ledger", str(tmp_path / "l.csv")], "give its sweep directory, not a CSV"),
         (["--revision", "abc1234"], "a study CSV records each"),
-        (["--out", str(history)], "would write over its input"),
+        (["--out", str(alias)], "would write over its input"),
     ):
         with pytest.raises(SystemExit) as exit_:
             study.main([str(csv_file), *extra])
         assert exit_.value.code == 2 and message in capsys.readouterr().err
-    assert csv_file.read_bytes() == written
+    assert csv_file.stat().st_ino == inode and not history.with_name("nu_study.png").exists()
+    with pytest.raises(SystemExit) as exit_:  # a mistyped path is not taken for a sweep directory
+        study.main([str(tmp_path / "docs" / "nu_stdy.csv"), "--jobs", "x", "--runs-dir", "/r"])
+    assert exit_.value.code == 2 and "no such study CSV" in capsys.readouterr().err
+
+
+def test_a_history_written_while_the_study_ran_gives_no_reruns(tmp_path, capsys):
+    """A CSV with a trial cut short is not an ended study's: its best may not be the study's."""
+    write_trial(tmp_path / "sweep", 0, [(0, -9.0), (100, -4.0), (200, -3.0), (300, -2.0)])
+    write_trial(tmp_path / "sweep", 1, [(0, -9.0), (100, -4.0)], kind="iso")
+    study = script_module("study")
+    study.main([str(tmp_path / "sweep"), "--out", str(tmp_path / "nu_study")])
+    capsys.readouterr()
+    jobs = tmp_path / "tuned.jobs"
+    with pytest.raises(SystemExit) as exit_:
+        study.main([str(tmp_path / "nu_study.csv"), "--jobs", str(jobs), "--runs-dir", "/r"])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and "was written while its study ran (trial 1: incomplete" in err
+    assert "once the study has ended" in err and not jobs.exists()
 
 
 @pytest.mark.parametrize(
