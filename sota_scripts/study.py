@@ -72,7 +72,7 @@ def ended_history(path: Path) -> list[Trial]:
     """The trials of an ended study's CSV (``write_study_csv``'s), refused when it was written
     while the study ran (a trial not started or cut short: its best is not the study's)."""
     trials = read_study_csv(path)
-    running = [t for t in trials if t.status.startswith(("not started", "incomplete"))]
+    running = [t for t in trials if not t.ended]
     if running:
         raise ResultsError(
             f"{path} was written while its study ran ("

@@ -54,6 +54,14 @@ SWEEP_FIX = "Give the hydra.sweep.dir of a `dyne_td3.py -m hydra/sweeper=optuna_
 #: The status of a trial that ran its whole budget and has a score.
 COMPLETE = "complete"
 
+#: How the status of a trial that did not finish begins (the rest says how far it got): it never
+#: wrote an evaluation, or it stopped before its last one. Such a trial's study was still running.
+NOT_STARTED, INCOMPLETE = "not started", "incomplete"
+
+#: How the status of a trial that ran its whole budget without a score begins (no evaluation after
+#: learning began: its budget ends before the agent's first update).
+UNSCORED = "unscored"
+
 #: The interval ν_d and ν_e are drawn from (conf/hydra/sweeper/optuna_nu.yaml), drawn whole.
 NU_INTERVAL = (1e-5, 1.0)
 
@@ -93,6 +101,12 @@ class Trial:
     @property
     def complete(self) -> bool:
         return self.status == COMPLETE
+
+    @property
+    def ended(self) -> bool:
+        """Whether the trial ran its whole budget (complete, or unscored): one that did not was
+        read while its study ran."""
+        return not self.status.startswith((NOT_STARTED, INCOMPLETE))
 
     def overrides(self) -> str:
         """The trial's settings as command-line overrides (``iso=log iso.target=both
@@ -183,16 +197,16 @@ def read_trial(run_dir: Path, sweep_dir: Path, revision: str = "") -> Trial:
     expected = math.ceil(total_steps / every) + 1  # step 0, then one per segment
     evaluations, score, final, code = 0, math.nan, math.nan, revision
     if not (run_dir / EVAL_LOG).is_file():
-        status = f"not started: no {EVAL_LOG}"
+        status = f"{NOT_STARTED}: no {EVAL_LOG}"
     else:
         run = read_run(run_dir / EVAL_LOG)  # refuses a corrupt eval.csv, naming it
         evaluations, code = len(run.steps), written_revision(run, revision)
         if evaluations < expected or run.steps[-1] < total_steps:
-            status = f"incomplete: {evaluations} of {expected} evaluations"
+            status = f"{INCOMPLETE}: {evaluations} of {expected} evaluations"
         else:
             score = learning_score(run.steps, run.returns, run.learning_starts)
             if math.isnan(score):
-                status = f"unscored: no evaluation after step {run.learning_starts}"
+                status = f"{UNSCORED}: no evaluation after step {run.learning_starts}"
             else:
                 status, final = COMPLETE, float(run.returns[-1])
     return Trial(

@@ -107,6 +107,8 @@ def test_unfinished_trials_are_listed_not_dropped(tmp_path):
         "unscored: no evaluation after step 100",
     ]
     assert all(math.isnan(t.score) and math.isnan(t.final_return) for t in trials[1:])
+    # Ended: ran its whole budget, scored or not; the two cut short say their study still ran.
+    assert [trial.ended for trial in trials] == [True, False, False, True]
 
 
 def test_a_best_score_that_optuna_did_not_record_is_refused(tmp_path):
