@@ -33,7 +33,8 @@ artifact its log names; a run read from a curves file has none: an error, or wit
 left out) and of the encoder that decoder was trained on
 (:mod:`dyne_torchrl.results.run_geometry`). ``--finished`` leaves out (and
 names) the runs short of their ``total_steps``, so that a sweep in progress exports and plots
-its finished runs only. ``--merge`` makes ``--export`` and ``--geometry`` add to the files
+its finished runs only; when none has finished (and no committed file is merged into), it writes
+nothing and says so. ``--merge`` makes ``--export`` and ``--geometry`` add to the files
 instead of replacing them: the runs a file holds that are none of the runs given stay (runs that
 finished on another machine, whose directories are gone but whose curves are committed), and a run
 in both must be the same run (its curve identical to the last bit, its decoder the same artifact);
@@ -65,6 +66,10 @@ def step_list(text: str) -> list[int]:
         return [step(item) for item in text.split(",")]
     except argparse.ArgumentTypeError as err:
         raise argparse.ArgumentTypeError(f"expected comma-separated steps, got {text!r}") from err
+
+
+#: How plot.py --finished begins the line saying it wrote nothing (refresh_docs.sh skips on it).
+NOTHING_FINISHED = "no finished runs"
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -148,6 +153,10 @@ def main(argv: list[str] | None = None) -> None:
                 at = f"at {run.steps[-1]} of {run.total_steps}"
                 print(f"left out, in progress: {run.path} ({at})")
             runs = [run for run in runs if run.finished]
+            committed = args.merge and args.export is not None and args.export.is_file()
+            if not runs and not committed:  # a group whose runs have only begun: nothing to say
+                print(f"{NOTHING_FINISHED}: no run has reached its total_steps, nothing written")
+                return
         if args.export is not None:
             exported = write_curves(runs, args.export, args.revision, merge=args.merge)
         if args.geometry is not None:

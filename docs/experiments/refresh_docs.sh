@@ -5,8 +5,8 @@
 # (--geometry; the artifacts the runs' logs name must be in the cache) and its plot to
 # docs/<group>.png, then every marked table in docs/ from the
 # curves files (tables.py). Run it from the repository root in the project's venv; groups without
-# runs yet are skipped, runs in progress are left out (plot.py --finished names them). The files
-# are merged into (--merge): a run whose directory is gone (finished on an earlier machine) keeps
+# runs yet, or without a finished one, are skipped; runs in progress are left out (plot.py
+# --finished names them). The files are merged into (--merge): a run whose directory is gone (finished on an earlier machine) keeps
 # its committed rows, and a run here must reproduce its committed curve to the last bit. The runs
 # that finished and that a curves file now holds are added to docs/experiments/finished.txt,
 # which lanes.sh skips on a new machine; the ν study's complete trials to its ledger,
@@ -22,9 +22,13 @@ group() {  # name, revision, plot options (up to --), run dirs
   local dirs=()
   for dir in "$@"; do [ -e "$dir" ] && dirs+=("$dir"); done
   if [ ${#dirs[@]} -eq 0 ]; then echo "skip $name: no runs yet"; return; fi
-  python sota_scripts/plot.py "${dirs[@]}" --out docs --name "$name" "${options[@]}" --finished \
-    --merge --export "docs/curves/$name.csv" --geometry "docs/curves/${name}_geometry.csv" \
-    --revision "$revision" | { grep '^left out' || true; }  # plot.py's failure still fails
+  local said
+  said=$(python sota_scripts/plot.py "${dirs[@]}" --out docs --name "$name" "${options[@]}" \
+    --finished --merge --export "docs/curves/$name.csv" \
+    --geometry "docs/curves/${name}_geometry.csv" --revision "$revision")  # its failure fails
+  grep '^left out' <<< "$said" || true
+  # Runs begun, none finished (and nothing committed): plot.py wrote nothing.
+  if grep -q '^no finished runs' <<< "$said"; then echo "skip $name: no finished runs yet"; return; fi
   echo "$name: ${#dirs[@]} sweeps -> docs/curves/$name{,_geometry}.csv, docs/$name.png"
 }
 # The runs of some variants of a committed curves file (a table's baselines, whose directories

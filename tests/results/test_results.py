@@ -429,6 +429,25 @@ def test_a_sweep_in_progress_exports_and_plots_its_finished_runs_only(tmp_path, 
         write_curves(list(runs.values()), tmp_path / "all.csv", "abc")
 
 
+def test_a_group_whose_runs_have_only_begun_writes_nothing(tmp_path, capsys):
+    running = write_run(tmp_path / "s", "halfcheetah", "td3", 0, [-60.0, -30.0], total_steps=5000)
+    curves, geometry, out = tmp_path / "c.csv", tmp_path / "g.csv", tmp_path / "out"
+    argv = [str(tmp_path / "s"), "--out", str(out), "--finished", "--merge", "--revision", "abc"]
+    script_module("plot").main([*argv, "--export", str(curves), "--geometry", str(geometry)])
+    said = capsys.readouterr().out
+    assert f"left out, in progress: {running} (at 1000 of 5000)" in said
+    assert "no finished runs: no run has reached its total_steps, nothing written" in said
+    assert not curves.exists() and not geometry.exists() and not out.exists()
+    # A committed curves file to merge into: its runs are still plotted and the file kept.
+    done = write_run(tmp_path / "d", "halfcheetah", "td3", 1, [-60.0, -20.0], total_steps=1000)
+    script_module("plot").main(
+        [str(done.parent), "--export", str(curves), "--revision", "abc", "--out", str(out)]
+    )
+    before = curves.read_bytes()
+    script_module("plot").main([*argv, "--export", str(curves), "--reps", "100"])
+    assert curves.read_bytes() == before and "1 runs" in (out / "curves.md").read_text()
+
+
 def test_tables_say_how_many_random_steps_each_embedding_took():
     steps, values = np.array([0, 1000]), np.array([-50.0, -20.0])
     dyne = Curve(
