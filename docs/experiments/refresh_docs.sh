@@ -6,10 +6,11 @@
 # docs/<group>.png, then every marked table in docs/ from the
 # curves files (tables.py). Run it from the repository root in the project's venv; groups without
 # runs yet, or without a finished one, are skipped; runs in progress are left out (plot.py
-# --finished names them). The files are merged into (--merge): a run whose directory is gone (finished on an earlier machine) keeps
-# its committed rows, and a run here must reproduce its committed curve to the last bit. The runs
-# that finished and that a curves file now holds are added to docs/experiments/finished.txt,
-# which lanes.sh skips on a new machine; the ν study's complete trials to its ledger,
+# --finished names them). The files are merged into (--merge): a run whose directory is gone
+# (finished on an earlier machine) keeps its committed rows, and a run here must reproduce its
+# committed curve to the last bit. The runs that finished and that a curves file now holds are
+# added to docs/experiments/finished.txt, which lanes.sh skips on a new machine; the ν study's
+# complete trials to its ledger,
 # docs/experiments/nu_study_ledger.csv (study.py --ledger), which its replay must match.
 #   RUNS=$HOME/runs bash docs/experiments/refresh_docs.sh
 set -euo pipefail
@@ -27,8 +28,11 @@ group() {  # name, revision, plot options (up to --), run dirs
     --finished --merge --export "docs/curves/$name.csv" \
     --geometry "docs/curves/${name}_geometry.csv" --revision "$revision")  # its failure fails
   grep '^left out' <<< "$said" || true
-  # Runs begun, none finished (and nothing committed): plot.py wrote nothing.
-  if grep -q '^no finished runs' <<< "$said"; then echo "skip $name: no finished runs yet"; return; fi
+  # Runs begun, none finished (and nothing committed): plot.py wrote nothing (its NOTHING_FINISHED).
+  if grep -q '^no finished runs' <<< "$said"; then
+    echo "skip $name: no finished runs yet"
+    return
+  fi
   echo "$name: ${#dirs[@]} sweeps -> docs/curves/$name{,_geometry}.csv, docs/$name.png"
 }
 # The runs of some variants of a committed curves file (a table's baselines, whose directories
