@@ -139,6 +139,17 @@ CASES = [
         "agent=td3 agent.latent_box=quantile",
         "agent.latent_box=quantile bounds DynE-TD3's latent actions, and agent=td3 has none",
     ),
+    # Issue 28: a latent larger than the k-step action sequence it encodes (k x A).
+    case(
+        "dyne_td3",
+        "env=halfcheetah embedding.embed_dim=25",
+        "embedding.embed_dim=25 must be <= k x A = 4 x 6 = 24 on env=halfcheetah",
+    ),
+    case(
+        "train_embedding",
+        "embedding.k=2 embedding.embed_dim=5",
+        "embedding.embed_dim=5 must be <= k x A = 2 x 2 = 4 on env=reacher_vertical",
+    ),
     # Issue 13: a wrong type or an unknown key, refused by Hydra while it composes.
     case("dyne_td3", "iso=iso iso.decoder_coeff=abc", "iso.decoder_coeff", status=1),
     case("dyne_td3", "env.typo=3", "typo", status=1),

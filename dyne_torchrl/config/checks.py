@@ -5,8 +5,8 @@ the range of a number (every number must also be finite: ``nan`` and ``inf`` are
 whether a count is a whole number (``total_steps=1e6`` is read as 1000000, ``2.5`` is refused).
 :func:`check_config` checks them and the rules across groups (which envs render pixels, which
 embedding each agent needs from pixels, ``iso.latent_metric`` against ``iso.target``, DynE-TD3's
-latent box, a cache and run directory that can be made and written). The scripts run it before
-any dataset, embedding or output directory is made.
+latent box, a latent no larger than k x A, a cache and run directory that can be made and
+written). The scripts run it before any dataset, embedding or output directory is made.
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ from dyne_torchrl.config.schema import (
     NuSweepJobSchema,
     SacConfigSchema,
 )
+from dyne_torchrl.envs import action_size
 from dyne_torchrl.objectives.iso_settings import IsoSettings
 
 # The logger the warnings have always named (the schema and checks were one module).
@@ -210,6 +211,7 @@ def _cross_group_problems(cfg: DictConfig, refused: set[str]) -> list[str]:
             f"({', '.join(PIXEL_TASKS)}); gymnasium's MuJoCo tasks have no renderer here: "
             "drop video=true"
         )
+    problems += latent_size_problems(setting("embedding.embed_dim"), setting("embedding.k"), env)
     box, quantile = setting("agent.latent_box"), setting("agent.latent_quantile")
     problems += latent_box_problems(box, quantile, agent)
     image_size = setting("obs.image_size")
@@ -226,6 +228,23 @@ def _cross_group_problems(cfg: DictConfig, refused: set[str]) -> list[str]:
     for key in ("cache_dir", "out"):
         problems += directory_setting_problems(cfg, key)
     return problems
+
+
+def latent_size_problems(embed_dim: int | None, k: int | None, env: str | None) -> list[str]:
+    """What keeps ``embedding.embed_dim`` from being a latent of the env's k-step action
+    sequences: at most k x A numbers, A the size of one action (the env is built to read it, only
+    when a latent size is set). Beyond that the encoder would not compress the sequence but
+    spread it over more numbers than it has; None: a setting refused on its own, or absent."""
+    if None in (embed_dim, k, env):
+        return []
+    size = action_size(env)
+    if embed_dim <= k * size:
+        return []
+    return [
+        f"embedding.embed_dim={embed_dim} must be <= k x A = {k} x {size} = {k * size} on "
+        f"env={env} (a latent of a {k}-step sequence of {size}-d actions needs no more): use "
+        f"at most {k * size}, or null for DynE's A = {size}"
+    ]
 
 
 def update_problems(

@@ -3,7 +3,7 @@ transform that observes through a frozen SA-DynE state encoder and the one that 
 DynE's decoder."""
 
 from dyne_torchrl.envs.action_sequence import ActionSequenceDecode
-from dyne_torchrl.envs.factory import OBSERVATION_KINDS, make_env
+from dyne_torchrl.envs.factory import OBSERVATION_KINDS, action_size, make_env
 from dyne_torchrl.envs.gym_tasks import GYM_TASKS
 from dyne_torchrl.envs.reacher import ReacherEnv
 from dyne_torchrl.envs.state_encoder import StateEncoderTransform
@@ -14,5 +14,6 @@ __all__ = [
     "ActionSequenceDecode",
     "ReacherEnv",
     "StateEncoderTransform",
+    "action_size",
     "make_env",
 ]

@@ -62,3 +62,13 @@ def make_env(
     if obs == "pixels":
         transforms.append(CatFrames(N=frame_stack, dim=-3, in_keys=["pixels"]))
     return TransformedEnv(base, Compose(*transforms))
+
+
+def action_size(task: str) -> int:
+    """The size A of one raw action of ``task`` (its env's action spec): the bound k x A of a
+    DynE latent, which the config checks read before anything is trained."""
+    env = make_env(task)
+    try:
+        return int(env.action_spec.shape[-1])
+    finally:
+        env.close()

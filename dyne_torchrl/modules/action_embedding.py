@@ -75,7 +75,8 @@ class ActionEncoder(TensorDictModule):
     Args:
         action_dim: size of one raw action.
         k: number of actions per sequence (the reference's ``traj_len``).
-        embed_dim: latent size; defaults to ``action_dim`` as in DynE.
+        embed_dim: latent size; defaults to ``action_dim`` as in DynE; at most ``k * action_dim``
+            (no compression).
         hidden: width of every hidden layer.
         layers: hidden layers after the input layer (the reference's ``--layers``).
     """
@@ -92,6 +93,11 @@ class ActionEncoder(TensorDictModule):
         out_keys: Sequence[NestedKey] = ("latent_mean", "latent_logvar", "latent_sample"),
     ) -> None:
         embed_dim = action_dim if embed_dim is None else embed_dim
+        if not 1 <= embed_dim <= k * action_dim:
+            raise ValueError(
+                f"embed_dim={embed_dim} must be in [1, k x action_dim = {k * action_dim}]: a "
+                f"latent of {k} actions of size {action_dim} needs no more numbers than they have"
+            )
         super().__init__(
             _GaussianActionNet(action_dim, k, embed_dim, hidden, layers),
             in_keys=[in_key],

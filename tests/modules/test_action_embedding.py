@@ -24,6 +24,14 @@ def test_encoder_writes_gaussian_latents_for_any_batch_shape():
     assert encoder.out_keys == ["latent_mean", "latent_logvar", "latent_sample"]
 
 
+def test_encoder_latent_is_at_most_the_sequence_it_encodes():
+    # k x A = 4 x 2 = 8 numbers: a latent of 8 is an uncompressed one, 9 has more than the input.
+    assert ActionEncoder(action_dim=2, k=4, embed_dim=8)(_windows(3))["latent_mean"].shape == (3, 8)
+    for embed_dim in (9, 0):
+        with pytest.raises(ValueError, match=rf"embed_dim={embed_dim} must be in \[1, k x action"):
+            ActionEncoder(action_dim=2, k=4, embed_dim=embed_dim)
+
+
 def test_encoder_architecture_follows_the_reference():
     encoder = ActionEncoder(action_dim=2, k=4, hidden=400, layers=1)
     linears = [m for m in encoder.module.trunk if isinstance(m, nn.Linear)]
