@@ -10,8 +10,8 @@
 # (finished on an earlier machine) keeps its committed rows, and a run here must reproduce its
 # committed curve to the last bit. The runs that finished and that a curves file now holds are
 # added to docs/experiments/finished.txt, which lanes.sh skips on a new machine; the ν study's
-# complete trials to its ledger,
-# docs/experiments/nu_study_ledger.csv (study.py --ledger), which its replay must match.
+# complete trials to its ledger, docs/experiments/nu_study_ledger.csv (study.py --ledger), which
+# its replay must match.
 #   RUNS=$HOME/runs bash docs/experiments/refresh_docs.sh
 set -euo pipefail
 RUNS=${RUNS:?set RUNS, e.g. RUNS=$HOME/runs}
