@@ -91,6 +91,16 @@ fi
 G=$RUNS/gym28
 group halfcheetah_factors f8fa383 --baseline TD3 --steps 25000,50000,100000,150000,200000 \
   --anchors docs/anchors/td3_tianshou2021.csv -- "$G"/halfcheetah_*
+# Sample accounting (issue 28 item 3): the same runs against every env step they used, the
+# embedding's random steps first (400k at k = 4, 200k at k = 2): TD3's 200k end before any DynE
+# run's RL begins. Only from a committed curves file (plot.py reads it alone).
+interaction() {  # curves file name, steps
+  [ -f "docs/curves/$1.csv" ] || return 0
+  python sota_scripts/plot.py "docs/curves/$1.csv" --interaction --out docs \
+    --name "$1_interaction" --steps "$2" > /dev/null
+  echo "$1: docs/curves/$1.csv -> docs/$1_interaction.{md,png}"
+}
+interaction halfcheetah_factors 200000,300000,400000,600000
 # The best combination and TD3 on the fresh seeds 3-5 (phase3.sh, by the rule of combine_factors.py).
 group halfcheetah_fresh f8fa383 --baseline TD3 --steps 25000,50000,100000,150000,200000 \
   --anchors docs/anchors/td3_tianshou2021.csv -- "$G/fresh"
@@ -98,6 +108,8 @@ group hopper_current f8fa383 --baseline TD3 --steps 50000,100000,200000,300000 \
   --anchors docs/anchors/td3_tianshou2021.csv -- "$G/hopper_current"
 group hopper_paper_2018 f8fa383 --baseline TD3 --steps 50000,100000,200000,300000 \
   --anchors docs/anchors/td3_fujimoto2018.csv -- "$G/hopper_paper_2018"
+interaction hopper_current 300000,400000,500000,700000
+interaction hopper_paper_2018 300000,400000,500000,700000
 finished=()
 for folder in "$V" "$G"; do [ -d "$folder" ] && finished+=("$folder"); done
 curves=()  # the curves files (not the geometry files beside them)
