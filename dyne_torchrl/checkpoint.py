@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import itertools
 import json
 import os
 import shutil
@@ -374,6 +375,32 @@ def load_replay_rows(run_dir: Path, replay_buffer, written: int) -> None:
     writer_state = writer.state_dict()
     writer_state.update({"_write_count": written, "_cursor": written % capacity})
     writer.load_state_dict(writer_state)
+
+
+def read_replay_rows(run_dir: Path, since: int = 0) -> TensorDict:
+    """The rows the replay buffer of ``run_dir``'s checkpoint received from write count
+    ``since`` on, in write order, after every file of the checkpoint is checked against its
+    manifest (:func:`verify_checkpoint`): what the run's collector stored, read back to see
+    what the agent did. Rows a wrapped-around buffer overwrote are gone: asking for them, or a
+    chunk missing between ``since`` and the checkpoint's count, is a :class:`CheckpointError`."""
+    run_dir = Path(run_dir)
+    manifest = verify_checkpoint(run_dir)
+    written = manifest["replay_written"]
+    chunks = sorted((*_chunk_range(name), run_dir / REPLAY / name) for name in manifest["replay"])
+    chunks = [(a, b, file) for a, b, file in chunks if b > since]
+    covered = [(a, b) for a, b, _ in chunks]
+    contiguous = all(b == a for (_, b), (a, _) in itertools.pairwise(covered))
+    if since >= written or not chunks or chunks[0][0] > since or not contiguous:
+        raise CheckpointError(
+            f"{run_dir / REPLAY} does not hold the replay rows [{since}, {written}) (its "
+            f"checkpoint's chunks hold {covered}): a buffer smaller than the run overwrote them, "
+            "or the run has not reached that step. Ask for rows the buffer still holds."
+        )
+    parts = []
+    for a, b, file in chunks:
+        rows = TensorDict(torch.load(file, weights_only=True), batch_size=[b - a])
+        parts.append(rows[max(0, since - a) :])
+    return torch.cat(parts)
 
 
 def _drop_unneeded_chunks(run_dir: Path, written: int, capacity: int) -> None:

@@ -28,17 +28,19 @@ format: :mod:`dyne_torchrl.results.anchors`). ``--export FILE`` also writes the 
 curves file (one row per run and evaluation step), the source of the tables in ``docs/``
 (``sota_scripts/tables.py``), with the code revision each run's checkpoint records
 (``--revision`` names the runs that record none, or is the short name of what they record).
-``--geometry FILE`` writes the geometry of the decoder each DynE run used (from the
-artifact its log names; a run read from a curves file has none: an error, or with ``--merge``
-left out) and of the encoder that decoder was trained on
-(:mod:`dyne_torchrl.results.run_geometry`). ``--finished`` leaves out (and
-names) the runs short of their ``total_steps``, so that a sweep in progress exports and plots
-its finished runs only; when none has finished (and no committed file is merged into), it writes
-nothing and says so. ``--merge`` makes ``--export`` and ``--geometry`` add to the files
-instead of replacing them: the runs a file holds that are none of the runs given stay (runs that
-finished on another machine, whose directories are gone but whose curves are committed), and a run
-in both must be the same run (its curve identical to the last bit, its decoder the same artifact);
-the plot and table are then of every run the curves file holds.
+``--geometry FILE`` writes the geometry of the decoder each DynE run used (from the artifact its log
+names; a run read from a curves file has none: an error, or with ``--merge`` left out) and of the
+encoder that decoder was trained on (:mod:`dyne_torchrl.results.run_geometry`). ``--actions FILE``
+writes the raw actions each run executed (from its replay rows; a DynE run's decoded through its
+decoder) and how far that decoder reaches (:mod:`dyne_torchrl.results.executed_actions`), run
+directories only as ``--geometry``. ``--finished`` leaves out (and names) the runs short of their
+``total_steps``, so that a sweep in progress exports and plots its finished runs only; when none has
+finished (and no committed file is merged into), it writes nothing and says so. ``--merge`` makes
+``--export``, ``--geometry`` and ``--actions`` add to the files instead of replacing them: the runs
+a file holds that are none of the runs given stay (runs that finished on another machine, whose
+directories are gone but whose curves are committed), and a run in both must be the same run (its
+curve identical to the last bit, its decoder the same artifact); the plot and table are then of
+every run the curves file holds.
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ from pathlib import Path
 
 from dyne_torchrl.results.anchors import AnchorError, read_anchors
 from dyne_torchrl.results.curve_table import DEFAULT_STEPS
+from dyne_torchrl.results.executed_actions import write_actions
 from dyne_torchrl.results.report import summarize_runs
 from dyne_torchrl.results.run_geometry import write_geometry
 from dyne_torchrl.results.runs import load_runs, read_curves, write_curves
@@ -125,6 +128,11 @@ def main(argv: list[str] | None = None) -> None:
         help="also write the geometry of each DynE run's decoder (and its encoder) to this CSV",
     )
     parser.add_argument(
+        "--actions",
+        type=Path,
+        help="also write the raw actions each run executed and its decoder's reach to this CSV",
+    )
+    parser.add_argument(
         "--finished",
         action="store_true",
         help="leave out runs short of their total_steps (a sweep in progress), naming them",
@@ -132,7 +140,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--merge",
         action="store_true",
-        help="--export/--geometry keep the runs the file holds that are none of these "
+        help="--export/--geometry/--actions keep the runs the file holds that are none of these "
         "(finished on another machine); a run in both must be the same run",
     )
     parser.add_argument(
@@ -159,16 +167,20 @@ def main(argv: list[str] | None = None) -> None:
                 return
         if args.export is not None:
             exported = write_curves(runs, args.export, args.revision, merge=args.merge)
-        if args.geometry is not None:
-            # With --merge, a run read from a curves file (no log to find its decoder by) keeps
-            # the geometry written beside its own curves; without it, write_geometry refuses it.
-            measured = runs
-            if args.merge:
-                measured = [run for run in runs if run.path.suffix != ".csv"]
-                if skipped := len(runs) - len(measured):
-                    print(f"geometry: {skipped} runs from curves files left out (no log)")
-            written = write_geometry(measured, args.geometry, args.revision, merge=args.merge)
-            print(f"Wrote {written}")
+        # With --merge, a run read from a curves file (no log, no replay rows) keeps the rows
+        # written beside its own curves; without it, write_geometry and write_actions refuse it.
+        measured = runs
+        if args.merge:
+            measured = [run for run in runs if run.path.suffix != ".csv"]
+        for kind, file, write in (
+            ("geometry", args.geometry, write_geometry),
+            ("actions", args.actions, write_actions),
+        ):
+            if file is None:
+                continue
+            if skipped := len(runs) - len(measured):
+                print(f"{kind}: {skipped} runs from curves files left out (no run directory)")
+            print(f"Wrote {write(measured, file, args.revision, merge=args.merge)}")
         if args.merge and args.export is not None:
             runs = read_curves(exported)  # the plot and table: every run the file now holds
         png, table = summarize_runs(

@@ -2,7 +2,8 @@
 # The committed curves, plots and tables from the runs under $RUNS, as far as they have got:
 # each group's per-run curves to docs/curves/<group>.csv (plot.py --export, with the code revision
 # the runs came from), the geometry of each DynE run's decoder to docs/curves/<group>_geometry.csv
-# (--geometry; the artifacts the runs' logs name must be in the cache) and its plot to
+# (--geometry; the artifacts the runs' logs name must be in the cache), for the gym groups the
+# actions each run executed to docs/curves/<group>_actions.csv (--actions) and its plot to
 # docs/<group>.png, then every marked table in docs/ from the
 # curves files (tables.py). Run it from the repository root in the project's venv; groups without
 # runs yet, or without a finished one, are skipped; runs in progress are left out (plot.py
@@ -89,8 +90,10 @@ if [ -d "$V/dyne_sac" ] || [ -f docs/curves/vertical_sac_25k.csv ]; then
     "$picked/baselines.csv" "$V/dyne_sac"
 fi
 G=$RUNS/gym28
-group halfcheetah_factors f8fa383 --baseline TD3 --steps 25000,50000,100000,150000,200000 \
-  --anchors docs/anchors/td3_tianshou2021.csv -- "$G"/halfcheetah_*
+# The gym groups also keep the raw actions each run executed (read back from its replay rows, a
+# DynE run's decoded through its decoder) and its decoder's reach: how far from rest each acts.
+group halfcheetah_factors f8fa383 --actions docs/curves/halfcheetah_factors_actions.csv \
+  --baseline TD3 --steps 25000,50000,100000,150000,200000 --anchors docs/anchors/td3_tianshou2021.csv -- "$G"/halfcheetah_*
 # Sample accounting (issue 28 item 3): the same runs against every env step they used, the
 # embedding's random steps first (400k at k = 4, 200k at k = 2): TD3's 200k end before any DynE
 # run's RL begins. Only from a committed curves file (plot.py reads it alone).
@@ -102,18 +105,20 @@ interaction() {  # curves file name, steps
 }
 interaction halfcheetah_factors 200000,300000,400000,600000
 # The best combination and TD3 on the fresh seeds 3-5 (phase3.sh, by the rule of combine_factors.py).
-group halfcheetah_fresh f8fa383 --baseline TD3 --steps 25000,50000,100000,150000,200000 \
-  --anchors docs/anchors/td3_tianshou2021.csv -- "$G/fresh"
-group hopper_current f8fa383 --baseline TD3 --steps 50000,100000,200000,300000 \
-  --anchors docs/anchors/td3_tianshou2021.csv -- "$G/hopper_current"
-group hopper_paper_2018 f8fa383 --baseline TD3 --steps 50000,100000,200000,300000 \
-  --anchors docs/anchors/td3_fujimoto2018.csv -- "$G/hopper_paper_2018"
+group halfcheetah_fresh f8fa383 --actions docs/curves/halfcheetah_fresh_actions.csv \
+  --baseline TD3 --steps 25000,50000,100000,150000,200000 --anchors docs/anchors/td3_tianshou2021.csv -- "$G/fresh"
+group hopper_current f8fa383 --actions docs/curves/hopper_current_actions.csv \
+  --baseline TD3 --steps 50000,100000,200000,300000 --anchors docs/anchors/td3_tianshou2021.csv -- "$G/hopper_current"
+group hopper_paper_2018 f8fa383 --actions docs/curves/hopper_paper_2018_actions.csv \
+  --baseline TD3 --steps 50000,100000,200000,300000 --anchors docs/anchors/td3_fujimoto2018.csv -- "$G/hopper_paper_2018"
 interaction hopper_current 300000,400000,500000,700000
 interaction hopper_paper_2018 300000,400000,500000,700000
 finished=()
 for folder in "$V" "$G"; do [ -d "$folder" ] && finished+=("$folder"); done
-curves=()  # the curves files (not the geometry files beside them)
-for file in docs/curves/*.csv; do [[ $file == *_geometry.csv ]] || curves+=("$file"); done
+curves=()  # the curves files (not the geometry and actions files beside them)
+for file in docs/curves/*.csv; do
+  [[ $file == *_geometry.csv || $file == *_actions.csv ]] || curves+=("$file")
+done
 if [ ${#finished[@]} -gt 0 ]; then
   python sota_scripts/finished_runs.py "${finished[@]}" --root "$RUNS" \
     --curves "${curves[@]}" --into docs/experiments/finished.txt

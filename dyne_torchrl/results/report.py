@@ -6,8 +6,9 @@ learning curves and table (:mod:`dyne_torchrl.results.curves`,
 profiles (:mod:`dyne_torchrl.results.aggregates`) and, where the runs hold null draws, their
 effects against the decoder-noise null (:mod:`dyne_torchrl.results.decoder_null`) and the verdicts
 on the seed's claims (:mod:`dyne_torchrl.results.verdicts`); the ν sweep's geometry
-(:mod:`dyne_torchrl.results.sweep_table`) and the geometry of the decoders runs acted through
-(:mod:`dyne_torchrl.results.run_geometry`).
+(:mod:`dyne_torchrl.results.sweep_table`), the geometry of the decoders runs acted through
+(:mod:`dyne_torchrl.results.run_geometry`) and the raw actions runs executed
+(:mod:`dyne_torchrl.results.executed_actions`).
 
 A markdown file's generated tables sit between markers that say how to make them::
 
@@ -37,6 +38,7 @@ from dyne_torchrl.results.combination import choose_combination, decision_table,
 from dyne_torchrl.results.curve_table import DEFAULT_STEPS, markdown_table
 from dyne_torchrl.results.curves import learning_curves, plot_curves
 from dyne_torchrl.results.decoder_null import null_table
+from dyne_torchrl.results.executed_actions import actions_table, read_actions
 from dyne_torchrl.results.null_plot import plot_null_effects
 from dyne_torchrl.results.run_geometry import DEFAULT_FIGURES, geometry_table, read_geometry
 from dyne_torchrl.results.runs import Run, load_runs, shifted, truncated
@@ -217,6 +219,7 @@ TABLE_OPTIONS = {
     "equivalence": (*_COMMON, "pairs", "baseline", "reps", "seed", "include_untrained"),
     "sweep": ("source",),  # a ν sweep's CSV (sota_scripts/nu_sweep.py), not a curves file
     "geometry": ("source", "env", "figures"),  # a geometry file (plot.py --geometry)
+    "actions": ("source", "env"),  # an actions file (plot.py --actions)
     "study": ("source", "top"),  # a ν study's CSV (sota_scripts/study.py)
     # HalfCheetah's factor runs and the best combination their rule chose (combine_factors.py).
     "combination": ("source",),
@@ -294,6 +297,11 @@ def marked_table(options: dict[str, object], base: Path) -> str:
         return f"From {', '.join(sources)}: {len(rows)} decoders. " + geometry_table(
             rows, options.get("figures", DEFAULT_FIGURES)
         )
+    if kind == "actions":
+        rows = [row for source in sources for row in read_actions(base / source)]
+        if (env := options.pop("env", None)) is not None:
+            rows = [row for row in rows if row["env"] == env]
+        return f"From {', '.join(sources)}: {len(rows)} runs. " + actions_table(rows)
     runs = load_runs([base / source for source in sources])
     if (env := options.pop("env", None)) is not None:
         runs = [run for run in runs if run.env == env]

@@ -244,8 +244,9 @@ def encoder_figures(artifact: Path | None) -> dict[str, float]:
     }
 
 
-def _load_decoder(artifact: Path):
-    """The decoder of a (checked) artifact, on the CPU, from its settings and state dict."""
+def load_decoder(artifact: Path):
+    """The decoder of an artifact, on the CPU, from its settings and state dict (check its files
+    first: :func:`decoder_figures` does, as the geometry file is written)."""
     # Imported here: the tables read geometry files and need no torch.
     from dyne_torchrl.embedding.artifact import load_decoder_artifact
 
@@ -263,11 +264,35 @@ def redraw_delta(artifact: Path, reference: Path) -> tuple[float, float]:
 
     from dyne_torchrl.embedding.diagnostics import box_sample
 
-    decoder, base = _load_decoder(artifact), _load_decoder(reference)
+    decoder, base = load_decoder(artifact), load_decoder(reference)
     with torch.no_grad():
         box = box_sample(base.embed_dim, base.max_embedding, torch.device("cpu"))
         delta = (decoder.module(box) - base.module(box)).abs()
     return float(delta.mean()), float(delta.max())
+
+
+def actor_box(run: Run, artifact: Path, decoder):
+    """The box the run's actor acted in (``agent.latent_box``; the quantile box's table read from
+    the decoder's artifact into ``decoder``), a
+    :class:`~dyne_torchrl.modules.latent_box.LatentBox`."""
+    import torch
+
+    from dyne_torchrl.embedding.artifact import LATENT_QUANTILES
+    from dyne_torchrl.modules.latent_box import LatentBox
+
+    config = OmegaConf.load(Path(run.path) / ".hydra" / "config.yaml")
+    kind = OmegaConf.select(config, "agent.latent_box", default="max")
+    if kind == "quantile":
+        if not (artifact / LATENT_QUANTILES).is_file():
+            raise ResultsError(
+                f"{run_label(run)} acts in the quantile box, but its decoder {artifact} stores "
+                f"no {LATENT_QUANTILES} (an artifact older than the setting): its box is not "
+                "known here."
+            )
+        table = torch.load(artifact / LATENT_QUANTILES, weights_only=True)
+        decoder.latent_quantiles.copy_(table)
+    quantile = float(OmegaConf.select(config, "agent.latent_quantile", default=0.99))
+    return LatentBox.from_decoder(decoder, kind, quantile)
 
 
 def actor_box_figures(run: Run, artifact: Path, figures: dict[str, float]) -> dict[str, float]:
@@ -282,20 +307,11 @@ def actor_box_figures(run: Run, artifact: Path, figures: dict[str, float]) -> di
         }
     import torch
 
-    from dyne_torchrl.embedding.artifact import LATENT_QUANTILES
     from dyne_torchrl.embedding.diagnostics import box_sample, map_figures
     from dyne_torchrl.embedding.stages import latent_metric_matrix
-    from dyne_torchrl.modules.latent_box import LatentBox
 
-    if not (artifact / LATENT_QUANTILES).is_file():
-        raise ResultsError(
-            f"{run_label(run)} acts in the quantile box, but its decoder {artifact} stores no "
-            f"{LATENT_QUANTILES} (an artifact older than the setting): its box is not known here."
-        )
-    decoder = _load_decoder(artifact)
-    decoder.latent_quantiles.copy_(torch.load(artifact / LATENT_QUANTILES, weights_only=True))
-    quantile = float(OmegaConf.select(config, "agent.latent_quantile", default=0.99))
-    box = LatentBox.from_decoder(decoder, "quantile", quantile)
+    decoder = load_decoder(artifact)
+    box = actor_box(run, artifact, decoder)
     with torch.no_grad():
         points = box_sample(decoder.embed_dim, box.half_width, torch.device("cpu"), box.center)
     # In the metric of the decoder's recorded figures, so that the row's figures are one scale.
@@ -369,18 +385,22 @@ def _row_order(row: Sequence[object]) -> tuple:
 
 
 def merged_rows(
-    rows: Sequence[Sequence[object]], recorded: Sequence[dict[str, str]], path: Path
+    rows: Sequence[Sequence[object]],
+    recorded: Sequence[dict[str, str]],
+    path: Path,
+    columns: Sequence[str] = COLUMNS,
 ) -> list[Sequence[object]]:
     """``rows`` and the ``recorded`` rows of the file ``path`` whose runs none of them is (runs
     finished on another machine, their directories gone), in file order. A run in both must
     have acted through the same decoder artifact (its figures are measured anew): else a
-    :class:`ResultsError` naming it."""
+    :class:`ResultsError` naming it. ``columns``: the file's, whose first six are
+    :data:`COLUMNS`' (the run, its revision and its decoder artifact)."""
     mine = {_row_key(row): row for row in rows}
     kept = []
     for old in recorded:
-        key = _row_key([old[column] for column in COLUMNS[:4]])
+        key = _row_key([old[column] for column in columns[:4]])
         if key not in mine:
-            kept.append([old[column] for column in COLUMNS])
+            kept.append([old[column] for column in columns])
         elif str(mine[key][5]) != old["artifact"]:
             raise ResultsError(
                 f"{key[1]} seed {key[2]} acted through the decoder {mine[key][5]}, but {path} "
@@ -409,7 +429,9 @@ def read_geometry(path: str | os.PathLike) -> list[dict[str, object]]:
         raise ResultsError(f"{path} has a value that is not a number ({err}).") from err
 
 
-def _cell(values: np.ndarray) -> str:
+def spread_cell(values: np.ndarray) -> str:
+    """A table cell: the mean of the values that are not NaN [min, max], the value alone for one,
+    ``-`` for none."""
     values = values[~np.isnan(values)]
     if not len(values):
         return "-"
@@ -451,17 +473,31 @@ def geometry_table(
             "wide (k x A inputs, d outputs), so its M is J J^T, d x d (M = I at a co-isometry, "
             "Tr M = d)."
         )
-    lines = [caption]
+    return caption + "\n" + spread_tables(rows, figures, HEADINGS, "decoders")
+
+
+def spread_tables(
+    rows: Sequence[dict[str, object]],
+    figures: Sequence[str],
+    headings: dict[str, str],
+    count: str,
+) -> str:
+    """Per environment of ``rows`` (a ``### <task>`` heading), a markdown table with one row per
+    variant: the number of its rows (column ``count``), then each figure's :func:`spread_cell`
+    over them."""
+    lines = []
     for env in dict.fromkeys(str(row["env"]) for row in rows):
         mine = [row for row in rows if row["env"] == env]
         variants = sorted(dict.fromkeys(str(row["variant"]) for row in mine), key=variant_sort_key)
-        head = ["variant", "decoders", *(HEADINGS[name] for name in figures)]
+        head = ["variant", count, *(headings[name] for name in figures)]
         lines += ["", f"### {env_title(env)}", "", "| " + " | ".join(head) + " |"]
         lines.append("|" + "---|" * len(head))
         for variant in variants:
             runs = [row for row in mine if row["variant"] == variant]
             cells = [variant, str(len(runs))]
-            cells += [_cell(np.array([row[name] for row in runs], dtype=float)) for name in figures]
+            cells += [
+                spread_cell(np.array([row[name] for row in runs], dtype=float)) for name in figures
+            ]
             lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

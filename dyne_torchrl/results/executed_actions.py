@@ -1,0 +1,228 @@
+"""The actions each run executed, read back from its replay rows, and how far its decoder reaches.
+
+Issue 28 asks why DynE-TD3 stalls on HalfCheetah-v5. A run's replay buffer holds what its
+collector did (``dyne_torchrl.checkpoint.read_replay_rows``, every file checked against the
+checkpoint's manifest first): TD3's rows hold the raw action it executed, DynE-TD3's the latent
+action of the plan and the plan's step, so the raw action it executed is the decoder's output
+``d_a(w)_i`` (eq. 3) at that step, decoded again here through the run's own decoder artifact (the
+one :func:`~dyne_torchrl.results.run_geometry.decoder_artifact` finds, its files checked). Both
+are read from the agent's first update on (``agent.init_random_steps``: the warm-up's random
+actions say nothing of the policy) and include the exploration noise the run acted with.
+
+Per run, with raw actions in the env's [-1, 1] box:
+
+- ``executed/mean_abs``: the mean ``|a_j|`` over the executed raw actions' coordinates;
+- ``executed/at_bound``: the fraction of them with ``|a_j| >= 0.999`` (:data:`AT_BOUND`), where a
+  saturating policy acts;
+- ``latent/at_box`` (DynE runs): the fraction of the latent coordinates the actor chose on the
+  bound of the box it acts in (within :data:`BOX_TOLERANCE` of it; ``agent.latent_box``);
+- ``reach/mean_abs`` and ``reach/at_bound`` (DynE runs): the same two figures of the decoder at
+  the corners of that box (all of them for d <= :data:`ALL_CORNERS_DIM`, else a seeded sample of
+  :data:`CORNER_SAMPLE`): the farthest the actor can push the decoder, how far from rest the raw
+  actions it can ask for go.
+
+A decoder whose reach stays well inside the box of raw actions cannot ask for the saturated
+actions TD3 executes: the latent actor may sit on its box while the cheetah gets half the torque.
+``plot.py --actions FILE`` writes one row per run (like ``--geometry``), and marked
+``kind=actions`` tables (:mod:`~dyne_torchrl.results.report`) show them per variant.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from dyne_torchrl.cache import MANIFEST, ArtifactError, verify_checksums
+from dyne_torchrl.checkpoint import CheckpointError, atomic_file, read_replay_rows
+from dyne_torchrl.results.run_geometry import (
+    actor_box,
+    decoder_artifact,
+    load_decoder,
+    merged_rows,
+    spread_tables,
+)
+from dyne_torchrl.results.runs import (
+    Run,
+    file_order,
+    read_rows,
+    require_revision,
+    run_label,
+    written_revision,
+)
+from dyne_torchrl.results.variants import ResultsError
+
+#: ``|a_j|`` from which a raw action coordinate counts as on the bound of [-1, 1] (the decoder's
+#: tanh reaches 1 only in the limit).
+AT_BOUND = 0.999
+#: A latent coordinate within this fraction of the box's half-width from its bound is on it (the
+#: actor clamps its noisy latents to the box, so on it is exact up to float rounding).
+BOX_TOLERANCE = 1e-3
+#: Up to this latent size every corner of the box is decoded (2^12 = 4096), above it a sample.
+ALL_CORNERS_DIM = 12
+CORNER_SAMPLE = 4096
+CORNER_SEED = 0
+#: Raw actions decoded at once (a 300k-step run in a few batches, in bounded memory).
+DECODE_BATCH = 65536
+FIGURES = (
+    "executed/mean_abs",
+    "executed/at_bound",
+    "latent/at_box",
+    "reach/mean_abs",
+    "reach/at_bound",
+)
+#: An actions file's columns: the run (as a geometry file names it), the rows read, the figures.
+COLUMNS = ("env", "variant", "seed", "decoder_seed", "revision", "artifact", "rows", *FIGURES)
+HEADINGS = {
+    "executed/mean_abs": "executed mean \\|a\\|",
+    "executed/at_bound": "executed at bound",
+    "latent/at_box": "latent on its box",
+    "reach/mean_abs": "decoder reach mean \\|a\\|",
+    "reach/at_bound": "decoder reach at bound",
+}
+
+
+def action_figures(actions) -> dict[str, float]:
+    """``mean_abs`` and ``at_bound`` of raw actions (a tensor, last dimension the action's); an
+    action outside [-1, 1] is an error: these figures are of that box."""
+    size = float(actions.abs().max()) if actions.numel() else 0.0
+    if not math.isfinite(size) or size > 1 + 1e-6:
+        raise ResultsError(
+            f"Raw actions with |a| = {size:.4g}: the executed-action figures are of actions in "
+            "[-1, 1] (every task of this package); these are not."
+        )
+    return {
+        "mean_abs": float(actions.abs().mean()),
+        "at_bound": float((actions.abs() >= AT_BOUND).double().mean()),
+    }
+
+
+def box_corners(box, dim: int):
+    """The corners of the latent box ``box`` (a :class:`~dyne_torchrl.modules.latent_box.LatentBox`
+    in ``dim`` dimensions): all ``2^dim`` up to :data:`ALL_CORNERS_DIM`, else a seeded sample."""
+    import torch
+
+    if dim <= ALL_CORNERS_DIM:
+        signs = torch.tensor(list(np.ndindex(*(2,) * dim)), dtype=torch.float32) * 2 - 1
+    else:
+        generator = torch.Generator().manual_seed(CORNER_SEED)
+        signs = torch.randint(0, 2, (CORNER_SAMPLE, dim), generator=generator).float() * 2 - 1
+    corners = signs * torch.as_tensor(box.half_width, dtype=torch.float32)
+    return corners if box.center is None else corners + box.center.float()
+
+
+def checked_decoder(artifact: Path):
+    """The decoder of ``artifact`` after its files are checked against its manifest."""
+    try:
+        verify_checksums(artifact, json.loads((artifact / MANIFEST).read_text()))
+    except (OSError, ValueError, ArtifactError) as err:
+        raise ResultsError(
+            f"Cannot read the decoder artifact {artifact} ({err}): the artifact a run used is "
+            "missing or changed; restore it at that path, or leave --actions out."
+        ) from err
+    return load_decoder(artifact)
+
+
+def run_actions(run: Run) -> tuple[int, dict[str, float], Path | None]:
+    """The rows read, :data:`FIGURES` (NaN where they do not apply) and the decoder artifact of
+    one run directory (None for a raw-action agent)."""
+    import torch
+
+    try:
+        # From the first update on: the warm-up's random actions say nothing of the policy.
+        rows = read_replay_rows(Path(run.path), since=run.learning_starts)
+    except CheckpointError as err:
+        raise ResultsError(f"{run_label(run)} ({run.path}): {err}") from err
+    figures = dict.fromkeys(FIGURES, math.nan)
+    artifact = decoder_artifact(run)
+    if artifact is None:
+        executed = action_figures(rows["action"])
+        figures |= {f"executed/{name}": value for name, value in executed.items()}
+        return len(rows), figures, None
+    decoder = checked_decoder(artifact)
+    box = actor_box(run, artifact, decoder)
+    latents, plan_step = rows["latent_action"], rows["plan_step"].reshape(-1).long()
+    with torch.no_grad():
+        actions = torch.cat([
+            decoder.module(latents[i : i + DECODE_BATCH])[
+                torch.arange(len(latents[i : i + DECODE_BATCH])), plan_step[i : i + DECODE_BATCH]
+            ]
+            for i in range(0, len(latents), DECODE_BATCH)
+        ])  # fmt: skip
+        reach = action_figures(decoder.module(box_corners(box, decoder.embed_dim)))
+    center = 0.0 if box.center is None else box.center
+    half_width = torch.as_tensor(box.half_width, dtype=latents.dtype)
+    on_box = (latents - center).abs() >= half_width * (1 - BOX_TOLERANCE)
+    figures |= {f"executed/{name}": value for name, value in action_figures(actions).items()}
+    figures |= {f"reach/{name}": value for name, value in reach.items()}
+    figures["latent/at_box"] = float(on_box.double().mean())
+    return len(rows), figures, artifact
+
+
+def write_actions(
+    runs: Sequence[Run], path: str | os.PathLike, revision: str = "", merge: bool = False
+) -> Path:
+    """The executed-action figures of every run among ``runs`` as an actions file (atomically).
+    ``merge``: keep the rows ``path`` already holds of runs that are none of ``runs`` (finished
+    on another machine, their directories gone); a run in both must have acted through the same
+    decoder."""
+    require_revision(runs, revision)
+    if from_files := [run_label(run) for run in runs if Path(run.path).suffix == ".csv"]:
+        raise ResultsError(
+            f"{', '.join(from_files)} come from a curves file: --actions reads the runs' "
+            "directories (their replay rows), not a curves file."
+        )
+    rows = []
+    for run in sorted(runs, key=file_order):
+        count, figures, artifact = run_actions(run)
+        draw = "" if run.decoder_seed is None else run.decoder_seed
+        rows.append(
+            [run.env, run.variant, run.seed, draw, written_revision(run, revision)]
+            + ["" if artifact is None else artifact.name, count]
+            + [figures[name] for name in FIGURES]
+        )
+    path = Path(path)
+    if merge and path.exists():
+        rows = merged_rows(rows, read_rows(path, COLUMNS, "actions"), path, COLUMNS)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_file(path, ".tmp.csv") as tmp, open(tmp, "w", newline="") as handle:
+        writer = csv.writer(handle, lineterminator="\n")
+        writer.writerow(COLUMNS)
+        writer.writerows(rows)
+    return path
+
+
+def read_actions(path: str | os.PathLike) -> list[dict[str, object]]:
+    """The rows of an actions file, figures as floats (NaN where empty)."""
+    rows = read_rows(path, COLUMNS, "actions", "write it with plot.py --actions")
+    try:
+        return [
+            {
+                **row,
+                "seed": int(row["seed"]),
+                "rows": int(row["rows"]),
+                **{name: float(row[name]) if row[name] else math.nan for name in FIGURES},
+            }
+            for row in rows
+        ]
+    except ValueError as err:
+        raise ResultsError(f"{path} has a value that is not a number ({err}).") from err
+
+
+def actions_table(rows: Sequence[dict[str, object]]) -> str:
+    """Per environment, one row per variant: each figure's mean over its runs [min, max]."""
+    caption = (
+        "The raw actions each variant's runs executed (their replay rows from the first update "
+        "on, exploration noise included; a DynE run's decoded through its own decoder at the "
+        f"plan's step), in [-1, 1]: mean |a| over the coordinates, and the fraction at |a| >= "
+        f"{AT_BOUND}; latent on its box: the fraction of the latent coordinates the actor chose "
+        "on the bound of the box it acts in; decoder reach: the same two figures of the decoder "
+        "at that box's corners, the farthest from rest the actor can ask for. Mean over the "
+        "runs [min, max]."
+    )
+    return caption + "\n" + spread_tables(rows, FIGURES, HEADINGS, "runs")
