@@ -390,7 +390,8 @@ def read_replay_rows(run_dir: Path, since: int = 0) -> TensorDict:
     chunks = [(a, b, file) for a, b, file in chunks if b > since]
     covered = [(a, b) for a, b, _ in chunks]
     contiguous = all(b == a for (_, b), (a, _) in itertools.pairwise(covered))
-    if since >= written or not chunks or chunks[0][0] > since or not contiguous:
+    complete = bool(chunks) and chunks[0][0] <= since and chunks[-1][1] == written
+    if since >= written or not complete or not contiguous:
         raise CheckpointError(
             f"{run_dir / REPLAY} does not hold the replay rows [{since}, {written}) (its "
             f"checkpoint's chunks hold {covered}): a buffer smaller than the run overwrote them, "

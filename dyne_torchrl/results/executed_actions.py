@@ -1,4 +1,4 @@
-"""The actions each run executed, read back from its replay rows, and how far its decoder reaches.
+"""The raw actions each run executed, from its replay rows, and its decoder at the box's corners.
 
 Issue 28 asks why DynE-TD3 stalls on HalfCheetah-v5. A run's replay buffer holds what its
 collector did (``dyne_torchrl.checkpoint.read_replay_rows``, every file checked against the
@@ -6,23 +6,23 @@ checkpoint's manifest first): TD3's rows hold the raw action it executed, DynE-T
 action of the plan and the plan's step, so the raw action it executed is the decoder's output
 ``d_a(w)_i`` (eq. 3) at that step, decoded again here through the run's own decoder artifact (the
 one :func:`~dyne_torchrl.results.run_geometry.decoder_artifact` finds, its files checked). Both
-are read from the agent's first update on (``agent.init_random_steps``: the warm-up's random
-actions say nothing of the policy) and include the exploration noise the run acted with.
+are read from the warm-up's end on (``agent.init_random_steps``: its random actions say nothing
+of the policy) and include the exploration noise the run acted with.
 
 Per run, with raw actions in the env's [-1, 1] box:
 
 - ``executed/mean_abs``: the mean ``|a_j|`` over the executed raw actions' coordinates;
 - ``executed/at_bound``: the fraction of them with ``|a_j| >= 0.999`` (:data:`AT_BOUND`), where a
   saturating policy acts;
-- ``latent/at_box`` (DynE runs): the fraction of the latent coordinates the actor chose on the
-  bound of the box it acts in (within :data:`BOX_TOLERANCE` of it; ``agent.latent_box``);
+- ``latent/at_box`` (DynE runs): the fraction of the latent coordinates the run acted with (the
+  actor's output plus its exploration noise, clamped to the box) on the bound of the box it acts
+  in (within :data:`BOX_TOLERANCE` of it; ``agent.latent_box``);
 - ``reach/mean_abs`` and ``reach/at_bound`` (DynE runs): the same two figures of the decoder at
   the corners of that box (all of them for d <= :data:`ALL_CORNERS_DIM`, else a seeded sample of
-  :data:`CORNER_SAMPLE`): the farthest the actor can push the decoder, how far from rest the raw
-  actions it can ask for go.
+  :data:`CORNER_SAMPLE`), where a latent actor that saturates every coordinate acts. They are
+  not a bound on what the decoder gives inside the box (a nonlinear map can go farther from
+  rest inside it than at its corners): what the runs executed is the ``executed`` figures.
 
-A decoder whose reach stays well inside the box of raw actions cannot ask for the saturated
-actions TD3 executes: the latent actor may sit on its box while the cheetah gets half the torque.
 ``plot.py --actions FILE`` writes one row per run (like ``--geometry``), and marked
 ``kind=actions`` tables (:mod:`~dyne_torchrl.results.report`) show them per variant.
 """
@@ -37,6 +37,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from omegaconf import OmegaConf
 
 from dyne_torchrl.cache import MANIFEST, ArtifactError, verify_checksums
 from dyne_torchrl.checkpoint import CheckpointError, atomic_file, read_replay_rows
@@ -82,8 +83,8 @@ HEADINGS = {
     "executed/mean_abs": "executed mean \\|a\\|",
     "executed/at_bound": "executed at bound",
     "latent/at_box": "latent on its box",
-    "reach/mean_abs": "decoder reach mean \\|a\\|",
-    "reach/at_bound": "decoder reach at bound",
+    "reach/mean_abs": "decoder at box corners, mean \\|a\\|",
+    "reach/at_bound": "decoder at box corners, at bound",
 }
 
 
@@ -128,13 +129,32 @@ def checked_decoder(artifact: Path):
     return load_decoder(artifact)
 
 
+#: The runs whose replay rows these figures read: ``dyne_td3.py``'s state-based agents (one row
+#: per env step; TD3's ``action``, DynE-TD3's ``latent_action`` and ``plan_step``).
+AGENTS = ("td3", "dyne_td3")
+
+
+def refuse_other_agents(run: Run) -> None:
+    """A :class:`ResultsError` for a run of another agent or from pixels: DynE-SAC's rows are one
+    per plan, its ``action`` the latent; pixel runs' rows hold frames, too large to read back."""
+    config = OmegaConf.load(Path(run.path) / ".hydra" / "config.yaml")
+    agent = OmegaConf.select(config, "agent.name")
+    obs = OmegaConf.select(config, "obs.name", default="state")
+    if agent not in AGENTS or obs != "state":
+        raise ResultsError(
+            f"{run_label(run)} ({run.path}) is agent={agent} obs={obs}: --actions reads the runs "
+            f"of agent={' or '.join(AGENTS)} from states only; leave it out of the runs given."
+        )
+
+
 def run_actions(run: Run) -> tuple[int, dict[str, float], Path | None]:
     """The rows read, :data:`FIGURES` (NaN where they do not apply) and the decoder artifact of
     one run directory (None for a raw-action agent)."""
     import torch
 
+    refuse_other_agents(run)
     try:
-        # From the first update on: the warm-up's random actions say nothing of the policy.
+        # From the warm-up's end on: its random actions say nothing of the policy.
         rows = read_replay_rows(Path(run.path), since=run.learning_starts)
     except CheckpointError as err:
         raise ResultsError(f"{run_label(run)} ({run.path}): {err}") from err
@@ -217,12 +237,12 @@ def read_actions(path: str | os.PathLike) -> list[dict[str, object]]:
 def actions_table(rows: Sequence[dict[str, object]]) -> str:
     """Per environment, one row per variant: each figure's mean over its runs [min, max]."""
     caption = (
-        "The raw actions each variant's runs executed (their replay rows from the first update "
+        "The raw actions each variant's runs executed (their replay rows from the warm-up's end "
         "on, exploration noise included; a DynE run's decoded through its own decoder at the "
         f"plan's step), in [-1, 1]: mean |a| over the coordinates, and the fraction at |a| >= "
-        f"{AT_BOUND}; latent on its box: the fraction of the latent coordinates the actor chose "
-        "on the bound of the box it acts in; decoder reach: the same two figures of the decoder "
-        "at that box's corners, the farthest from rest the actor can ask for. Mean over the "
-        "runs [min, max]."
+        f"{AT_BOUND}; latent on its box: the fraction of the latent coordinates the run acted "
+        "with (noise included, clamped to the box) on the bound of the box its actor acts in; "
+        "decoder at box corners: the same two figures of the decoder there (not a bound "
+        "on what it gives inside the box). Mean over the runs [min, max]."
     )
     return caption + "\n" + spread_tables(rows, FIGURES, HEADINGS, "runs")

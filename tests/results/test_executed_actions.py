@@ -45,14 +45,16 @@ def with_rows(run, chunks):
     return run
 
 
-def constant_decoder(cache, name="decoder-c"):
-    """A decoder artifact whose decoder outputs SEQUENCE at every latent (last layer's weights
-    zero, its bias atanh(SEQUENCE)), latents whitened with max_e = MAX_E."""
+def saturating_decoder(cache, name="decoder-c"):
+    """A decoder artifact (latents whitened with max_e = MAX_E) whose decoder depends on its
+    latent, except at plan step 3, action coordinate 0, which its bias saturates: tanh(>= 20)
+    rounds to 1 in float32 whatever the latent in the box."""
+    torch.manual_seed(0)
     decoder = ActionDecoder(2, 4, hidden=8)
     last = decoder.module[-3]  # Linear, Tanh, Unflatten
     with torch.no_grad():
-        last.weight.zero_()
-        last.bias.copy_(torch.atanh(SEQUENCE).reshape(-1))
+        last.weight[6].zero_()  # output 6 = (step 3, coordinate 0) of the flat k x A
+        last.bias[6] = 20.0
     decoder.set_latent_stats(torch.zeros(2), torch.ones(2), MAX_E)
     path = cache / name
     path.mkdir(parents=True)
@@ -62,7 +64,7 @@ def constant_decoder(cache, name="decoder-c"):
     key = {"decoder": {"hidden": 8}, "format": 1, "iso": None}
     manifest = {"files": file_checksums(path), "info": {"action_dim": 2, "embed_dim": 2}}
     (path / MANIFEST).write_text(json.dumps(manifest | {"key": key}))
-    return path
+    return path, decoder
 
 
 def log_decoder(run, path):
@@ -79,20 +81,25 @@ def td3_run(sweep, seed=0):
     return run
 
 
+#: The latents of the fixture's DynE run, one per plan: a warm-up plan, then 4 acting plans, the
+#: second coordinate of plan 1 on the box's bound (-MAX_E), every other inside it.
+LATENTS = torch.tensor([[0.0, 0.0], [0.1, -0.2], [0.2, -MAX_E], [-1.0, 1.4], [0.7, 0.3]])
+#: The plan steps of its rows: every plan whole (steps 0-3) but the last, cut after step 1 (an
+#: episode's or a checkpoint's end): 4 warm-up rows, then 14.
+STEPS = [0, 1, 2, 3] * 4 + [0, 1]
+
+
 def dyne_run(sweep, cache, seed=0):
-    """DynE-TD3 rows 0-3 of the warm-up, then 3 plans of 4 steps; the second coordinate of
-    the latent of plan 1 on the box's bound (-MAX_E), every other latent inside it."""
+    """DynE-TD3 rows: the warm-up's plan (4 rows), then plans of LATENTS at STEPS."""
     run = write_run(sweep, "halfcheetah", "dyne_td3", seed, [0.0, 1.0], init_random_steps=4)
-    latents = torch.tensor([[0.0, 0.0], [0.1, -0.2], [0.2, -MAX_E], [-1.0, 1.4]])
-    rows = {
-        "latent_action": latents.repeat_interleave(4, 0),
-        "plan_step": torch.arange(4).repeat(4)[:, None],
-    }
+    plans = torch.tensor([index // 4 for index in range(len(STEPS))])
+    rows = {"latent_action": LATENTS[plans], "plan_step": torch.tensor(STEPS)[:, None]}
     with_rows(run, [{key: value[:8] for key, value in rows.items()}, {
         key: value[8:] for key, value in rows.items()
     }])  # fmt: skip
-    log_decoder(run, constant_decoder(cache))
-    return run
+    path, decoder = saturating_decoder(cache)
+    log_decoder(run, path)
+    return run, decoder
 
 
 def test_replay_rows_are_read_back_from_a_step_on_and_checked(tmp_path):
@@ -109,7 +116,29 @@ def test_replay_rows_are_read_back_from_a_step_on_and_checked(tmp_path):
         read_replay_rows(run, since=0)
 
 
-def test_td3_actions_from_the_first_update_on_against_their_closed_form(tmp_path):
+@pytest.mark.parametrize("dropped", [1, 2], ids=["a gap", "the last chunk"])
+def test_replay_rows_a_manifest_does_not_cover_are_refused(tmp_path, dropped):
+    run = td3_run(tmp_path / "sweep")
+    manifest_file = run / "checkpoint" / MANIFEST
+    manifest = json.loads(manifest_file.read_text())
+    del manifest["replay"][sorted(manifest["replay"])[dropped]]  # chunks [10, 14), [14, 20)
+    manifest_file.write_text(json.dumps(manifest))
+    with pytest.raises(CheckpointError, match=r"does not hold the replay rows \[0, 20\)"):
+        read_replay_rows(run, since=0)
+
+
+def test_replay_rows_a_wrapped_buffer_overwrote_are_refused(tmp_path):
+    run = tmp_path / "run"
+    replay = TensorDictReplayBuffer(storage=LazyTensorStorage(8), batch_size=4)
+    for step in range(4):  # 4 chunks of 5 rows in a buffer of 8: the first ones dropped
+        replay.extend(TensorDict({"action": torch.full((5, 1), float(step))}, [5]))
+        save_checkpoint(run, {"eval_history": [(step, 0.0)]}, replay)
+    assert torch.equal(read_replay_rows(run, since=15)["action"], torch.full((5, 1), 3.0))
+    with pytest.raises(CheckpointError, match="overwrote them"):
+        read_replay_rows(run, since=0)
+
+
+def test_td3_actions_from_the_warm_up_end_on_against_their_closed_form(tmp_path):
     [run] = find_runs([td3_run(tmp_path / "sweep").parent])
     count, figures, artifact = run_actions(run)
     assert (count, artifact) == (10, None)  # the warm-up's 10 rows left out
@@ -119,22 +148,41 @@ def test_td3_actions_from_the_first_update_on_against_their_closed_form(tmp_path
 
 
 def test_dyne_actions_are_decoded_at_their_plan_step(tmp_path):
-    [run] = find_runs([dyne_run(tmp_path / "sweep", tmp_path / "cache").parent])
+    run_dir, decoder = dyne_run(tmp_path / "sweep", tmp_path / "cache")
+    [run] = find_runs([run_dir.parent])
     count, figures, artifact = run_actions(run)
-    assert (count, artifact.name) == (12, "decoder-c")
-    # Every plan executes SEQUENCE[0..3] once: mean |a| over its 8 coordinates, 0.75 at
-    # |a| = 0.75 < 0.999 not on the bound.
-    assert figures["executed/mean_abs"] == pytest.approx(float(SEQUENCE.abs().mean()))
-    assert figures["executed/at_bound"] == 0.0
-    # Of the 3 acting plans' 24 latent coordinates (4 rows each), the 4 rows of -MAX_E: 1/6.
-    assert figures["latent/at_box"] == pytest.approx(4 / 24)
-    # The constant decoder reaches SEQUENCE at every corner too.
-    assert figures["reach/mean_abs"] == pytest.approx(float(SEQUENCE.abs().mean()))
-    assert figures["reach/at_bound"] == 0.0
+    assert (count, artifact.name) == (14, "decoder-c")  # the warm-up's 4 rows left out
+    # Row by row, what the executor did: the plan's latent decoded, its step's action taken.
+    with torch.no_grad():
+        executed = torch.stack([
+            decoder.module(LATENTS[index // 4])[step]
+            for index, step in enumerate(STEPS) if index >= 4
+        ])  # fmt: skip
+    assert figures["executed/mean_abs"] == pytest.approx(float(executed.abs().mean()))
+    # On the bound: step 3's coordinate 0 alone, in the 3 whole acting plans, of 14 x 2 (another
+    # step index, e.g. reversed, would count the cut plan's step 0 too: 4 / 28).
+    assert figures["executed/at_bound"] == pytest.approx(3 / 28)
+    # Of the 28 acting latent coordinates, the 4 rows of plan 1's -MAX_E: 4 / 28.
+    assert figures["latent/at_box"] == pytest.approx(4 / 28)
+    corners = torch.tensor([[-MAX_E, -MAX_E], [-MAX_E, MAX_E], [MAX_E, -MAX_E], [MAX_E, MAX_E]])
+    with torch.no_grad():
+        at_corners = decoder.module(corners)
+    assert figures["reach/mean_abs"] == pytest.approx(float(at_corners.abs().mean()))
+    assert figures["reach/at_bound"] == pytest.approx(1 / 8)  # 1 of each corner's 8 coordinates
+
+
+def test_runs_of_other_agents_are_refused_before_reading(tmp_path):
+    run_dir = write_run(tmp_path / "sweep", "reacher_vertical", "td3", 0, [0.0, 1.0])
+    config = OmegaConf.load(run_dir / ".hydra" / "config.yaml")
+    OmegaConf.update(config, "obs.name", "pixels")
+    OmegaConf.save(config, run_dir / ".hydra" / "config.yaml")
+    [run] = find_runs([run_dir.parent])
+    with pytest.raises(ResultsError, match="agent=td3 obs=pixels: --actions reads the runs of"):
+        run_actions(run)
 
 
 def test_a_changed_decoder_or_an_action_off_the_box_is_named(tmp_path):
-    [run] = find_runs([dyne_run(tmp_path / "sweep", tmp_path / "cache").parent])
+    [run] = find_runs([dyne_run(tmp_path / "sweep", tmp_path / "cache")[0].parent])
     (tmp_path / "cache" / "decoder-c" / "decoder.pt").write_bytes(b"not the decoder")
     with pytest.raises(ResultsError, match=r"Cannot read the decoder artifact .*decoder-c"):
         run_actions(run)
