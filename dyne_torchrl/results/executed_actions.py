@@ -17,6 +17,11 @@ Per run, with raw actions in the env's [-1, 1] box:
 - ``latent/at_box`` (DynE runs): the fraction of the latent coordinates the run acted with (the
   actor's output plus its exploration noise, clamped to the box) on the bound of the box it acts
   in (within :data:`BOX_TOLERANCE` of it; ``agent.latent_box``);
+- ``data/mean_abs`` and ``data/action_norm`` (DynE runs): the mean ``|a_j|`` and the mean per-step
+  L2 norm of the raw actions of the dataset the run's embedding was learnt from (the windows
+  artifact of its encoder's key, checked): the yardstick of the decoder's ``action_norm``
+  (:mod:`~dyne_torchrl.results.run_geometry`, the same norm of what it decodes from the data's
+  latents) and of what the runs executed;
 - ``reach/mean_abs`` and ``reach/at_bound`` (DynE runs): the same two figures of the decoder at
   the corners of that box (all of them for d <= :data:`ALL_CORNERS_DIM`, else a seeded sample of
   :data:`CORNER_SAMPLE`), where a latent actor that saturates every coordinate acts. They are
@@ -39,11 +44,18 @@ from pathlib import Path
 import numpy as np
 from omegaconf import OmegaConf
 
-from dyne_torchrl.cache import MANIFEST, ArtifactError, verify_checksums
+from dyne_torchrl.cache import (
+    MANIFEST,
+    ArtifactError,
+    artifact_path,
+    read_manifest,
+    verify_checksums,
+)
 from dyne_torchrl.checkpoint import CheckpointError, atomic_file, read_replay_rows
 from dyne_torchrl.results.run_geometry import (
     actor_box,
     decoder_artifact,
+    encoder_artifact,
     load_decoder,
     merged_rows,
     spread_tables,
@@ -74,6 +86,8 @@ FIGURES = (
     "executed/mean_abs",
     "executed/at_bound",
     "latent/at_box",
+    "data/mean_abs",
+    "data/action_norm",
     "reach/mean_abs",
     "reach/at_bound",
 )
@@ -83,6 +97,8 @@ HEADINGS = {
     "executed/mean_abs": "executed mean \\|a\\|",
     "executed/at_bound": "executed at bound",
     "latent/at_box": "latent on its box",
+    "data/mean_abs": "dataset mean \\|a\\|",
+    "data/action_norm": "dataset action norm",
     "reach/mean_abs": "decoder at box corners, mean \\|a\\|",
     "reach/at_bound": "decoder at box corners, at bound",
 }
@@ -115,6 +131,32 @@ def box_corners(box, dim: int):
         signs = torch.randint(0, 2, (CORNER_SAMPLE, dim), generator=generator).float() * 2 - 1
     corners = signs * torch.as_tensor(box.half_width, dtype=torch.float32)
     return corners if box.center is None else corners + box.center.float()
+
+
+def dataset_figures(decoder: Path) -> dict[str, float]:
+    """``data/mean_abs`` and ``data/action_norm`` of the dataset the decoder's encoder was learnt
+    from (NaN for a decoder whose key names no encoder, e.g. SA-DynE's); the windows artifact is
+    found by the encoder's key and its files checked against its manifest."""
+    from tensordict import TensorDict
+
+    encoder = encoder_artifact(decoder)
+    if encoder is None:
+        return {"data/mean_abs": math.nan, "data/action_norm": math.nan}
+    key = json.loads((encoder / MANIFEST).read_text())["key"]["data"]
+    path = artifact_path(encoder.parent, "windows", key)
+    try:
+        verify_checksums(path, read_manifest(path, "windows", key))
+    except ArtifactError as err:
+        raise ResultsError(
+            f"The dataset of the encoder {encoder.name} ({path}): {err} Restore it, or leave "
+            "--actions out."
+        ) from err
+    actions = TensorDict.load_memmap(path / "data")["windows", "action_sequence"]
+    figures = action_figures(actions)
+    return {
+        "data/mean_abs": figures["mean_abs"],
+        "data/action_norm": float(actions.norm(dim=-1).mean()),
+    }
 
 
 def checked_decoder(artifact: Path):
@@ -181,6 +223,7 @@ def run_actions(run: Run) -> tuple[int, dict[str, float], Path | None]:
     figures |= {f"executed/{name}": value for name, value in action_figures(actions).items()}
     figures |= {f"reach/{name}": value for name, value in reach.items()}
     figures["latent/at_box"] = float(on_box.double().mean())
+    figures |= dataset_figures(artifact)
     return len(rows), figures, artifact
 
 
@@ -242,6 +285,8 @@ def actions_table(rows: Sequence[dict[str, object]]) -> str:
         f"plan's step), in [-1, 1]: mean |a| over the coordinates, and the fraction at |a| >= "
         f"{AT_BOUND}; latent on its box: the fraction of the latent coordinates the run acted "
         "with (noise included, clamped to the box) on the bound of the box its actor acts in; "
+        "dataset: mean |a| and the mean per-step L2 norm of the raw actions the embedding was "
+        "learnt from (the yardstick of the geometry's action norm, the same norm decoded); "
         "decoder at box corners: the same two figures of the decoder there (not a bound "
         "on what it gives inside the box). Mean over the runs [min, max]."
     )

@@ -12,7 +12,7 @@ from run_dirs import script_module, write_run
 from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
-from dyne_torchrl.cache import MANIFEST, file_checksums
+from dyne_torchrl.cache import MANIFEST, artifact_path, file_checksums
 from dyne_torchrl.checkpoint import REPLAY, CheckpointError, read_replay_rows, save_checkpoint
 from dyne_torchrl.modules.action_embedding import ActionDecoder
 from dyne_torchrl.modules.latent_box import LatentBox
@@ -61,10 +61,31 @@ def saturating_decoder(cache, name="decoder-c"):
     torch.save(decoder.state_dict(), path / "decoder.pt")
     OmegaConf.save(OmegaConf.create({"k": 4, "hidden": 8, "dec_layers": 1}), path / "config.yaml")
     (path / "metrics.json").write_text("{}")
-    key = {"decoder": {"hidden": 8}, "format": 1, "iso": None}
+    key = {"decoder": {"hidden": 8}, "encoder": dataset(cache), "format": 1, "iso": None}
     manifest = {"files": file_checksums(path), "info": {"action_dim": 2, "embed_dim": 2}}
     (path / MANIFEST).write_text(json.dumps(manifest | {"key": key}))
     return path, decoder
+
+
+#: The raw actions of the fixture's dataset: every window's steps at (0.5, -1.0).
+DATA_ACTIONS = torch.tensor([0.5, -1.0]).expand(6, 4, 2).clone()
+
+
+def dataset(cache):
+    """The key of an encoder whose windows artifact (where the cache puts it, its manifest
+    holding its key and checksums) holds DATA_ACTIONS; the encoder artifact itself, keyed so."""
+    data_key = {"format": 1, "k": 4, "size": 6, "task": "halfcheetah"}
+    windows = artifact_path(cache, "windows", data_key)
+    TensorDict({"windows": {"action_sequence": DATA_ACTIONS}}, []).memmap_(windows / "data")
+    manifest = {"files": file_checksums(windows), "key": data_key, "kind": "windows"}
+    (windows / MANIFEST).write_text(json.dumps(manifest))
+    encoder_key = {"data": data_key, "format": 1, "seed": 0}
+    encoder = artifact_path(cache, "encoder", encoder_key)
+    encoder.mkdir(parents=True)
+    (encoder / "geometry.json").write_text("{}")
+    manifest = {"files": file_checksums(encoder), "key": encoder_key, "kind": "encoder"}
+    (encoder / MANIFEST).write_text(json.dumps(manifest))
+    return encoder_key
 
 
 def log_decoder(run, path):
@@ -169,6 +190,18 @@ def test_dyne_actions_are_decoded_at_their_plan_step(tmp_path):
         at_corners = decoder.module(corners)
     assert figures["reach/mean_abs"] == pytest.approx(float(at_corners.abs().mean()))
     assert figures["reach/at_bound"] == pytest.approx(1 / 8)  # 1 of each corner's 8 coordinates
+    # The dataset's actions: mean |a| (0.5 + 1) / 2, per-step norm sqrt(0.25 + 1).
+    assert figures["data/mean_abs"] == pytest.approx(0.75)
+    assert figures["data/action_norm"] == pytest.approx(math.sqrt(1.25))
+
+
+def test_a_changed_dataset_is_named(tmp_path):
+    run_dir, _ = dyne_run(tmp_path / "sweep", tmp_path / "cache")
+    [run] = find_runs([run_dir.parent])
+    [memmap] = (tmp_path / "cache").glob("windows-*/data/windows/action_sequence.memmap")
+    memmap.write_bytes(bytes(len(memmap.read_bytes())))
+    with pytest.raises(ResultsError, match=r"The dataset of the encoder encoder-.* is corrupt"):
+        run_actions(run)
 
 
 def test_runs_of_other_agents_are_refused_before_reading(tmp_path):
