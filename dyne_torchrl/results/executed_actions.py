@@ -42,7 +42,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import torch
 from omegaconf import OmegaConf
+from tensordict import TensorDict
 
 from dyne_torchrl.cache import (
     MANIFEST,
@@ -122,8 +124,6 @@ def action_figures(actions) -> dict[str, float]:
 def box_corners(box, dim: int):
     """The corners of the latent box ``box`` (a :class:`~dyne_torchrl.modules.latent_box.LatentBox`
     in ``dim`` dimensions): all ``2^dim`` up to :data:`ALL_CORNERS_DIM`, else a seeded sample."""
-    import torch
-
     if dim <= ALL_CORNERS_DIM:
         signs = torch.tensor(list(np.ndindex(*(2,) * dim)), dtype=torch.float32) * 2 - 1
     else:
@@ -137,8 +137,6 @@ def dataset_figures(decoder: Path) -> dict[str, float]:
     """``data/mean_abs`` and ``data/action_norm`` of the dataset the decoder's encoder was learnt
     from (NaN for a decoder whose key names no encoder, e.g. SA-DynE's); the windows artifact is
     found by the encoder's key and its files checked against its manifest."""
-    from tensordict import TensorDict
-
     encoder = encoder_artifact(decoder)
     if encoder is None:
         return {"data/mean_abs": math.nan, "data/action_norm": math.nan}
@@ -157,18 +155,6 @@ def dataset_figures(decoder: Path) -> dict[str, float]:
         "data/mean_abs": figures["mean_abs"],
         "data/action_norm": float(actions.norm(dim=-1).mean()),
     }
-
-
-def checked_decoder(artifact: Path):
-    """The decoder of ``artifact`` after its files are checked against its manifest."""
-    try:
-        verify_checksums(artifact, json.loads((artifact / MANIFEST).read_text()))
-    except (OSError, ValueError, ArtifactError) as err:
-        raise ResultsError(
-            f"Cannot read the decoder artifact {artifact} ({err}): the artifact a run used is "
-            "missing or changed; restore it at that path, or leave --actions out."
-        ) from err
-    return load_decoder(artifact)
 
 
 #: The runs whose replay rows these figures read: ``dyne_td3.py``'s state-based agents (one row
@@ -192,8 +178,6 @@ def refuse_other_agents(run: Run) -> None:
 def run_actions(run: Run) -> tuple[int, dict[str, float], Path | None]:
     """The rows read, :data:`FIGURES` (NaN where they do not apply) and the decoder artifact of
     one run directory (None for a raw-action agent)."""
-    import torch
-
     refuse_other_agents(run)
     try:
         # From the warm-up's end on: its random actions say nothing of the policy.
@@ -206,15 +190,16 @@ def run_actions(run: Run) -> tuple[int, dict[str, float], Path | None]:
         executed = action_figures(rows["action"])
         figures |= {f"executed/{name}": value for name, value in executed.items()}
         return len(rows), figures, None
-    decoder = checked_decoder(artifact)
+    decoder = load_decoder(artifact)
     box = actor_box(run, artifact, decoder)
     latents, plan_step = rows["latent_action"], rows["plan_step"].reshape(-1).long()
     with torch.no_grad():
+        # Each row's plan decoded, its step's action taken (in batches: bounded memory).
         actions = torch.cat([
-            decoder.module(latents[i : i + DECODE_BATCH])[
-                torch.arange(len(latents[i : i + DECODE_BATCH])), plan_step[i : i + DECODE_BATCH]
-            ]
-            for i in range(0, len(latents), DECODE_BATCH)
+            decoder.module(latent)[torch.arange(len(latent)), step]
+            for latent, step in zip(
+                latents.split(DECODE_BATCH), plan_step.split(DECODE_BATCH), strict=True
+            )
         ])  # fmt: skip
         reach = action_figures(decoder.module(box_corners(box, decoder.embed_dim)))
     center = 0.0 if box.center is None else box.center

@@ -245,12 +245,19 @@ def encoder_figures(artifact: Path | None) -> dict[str, float]:
 
 
 def load_decoder(artifact: Path):
-    """The decoder of an artifact, on the CPU, from its settings and state dict (check its files
-    first: :func:`decoder_figures` does, as the geometry file is written)."""
+    """The decoder of an artifact, on the CPU, from its settings and state dict, after its files
+    are checked against its manifest."""
     # Imported here: the tables read geometry files and need no torch.
     from dyne_torchrl.embedding.artifact import load_decoder_artifact
 
-    manifest = json.loads((artifact / MANIFEST).read_text())
+    try:
+        manifest = json.loads((artifact / MANIFEST).read_text())
+        verify_checksums(artifact, manifest)
+    except (OSError, ValueError, ArtifactError) as err:
+        raise ResultsError(
+            f"Cannot read the decoder artifact {artifact} ({err}): the artifact a run used is "
+            "missing or changed; restore it at that path."
+        ) from err
     # The artifact's saved settings hold the k, hidden and dec_layers the loader reads.
     settings = OmegaConf.load(artifact / "config.yaml")
     decoder, _, _ = load_decoder_artifact(artifact, manifest, settings, "cpu")
