@@ -109,6 +109,13 @@ def test_embedding_and_td3_settings_that_make_another_variant_are_named():
     box = {"agent.latent_box": "quantile", "agent.latent_quantile": 0.99}
     assert variant_name(config(**box)) == "DynE-TD3 (quantile box q=0.99)"
     assert variant_name(config(**{"agent.latent_box": "max"})) == "DynE-TD3"
+    # The decoder's norm term (eq. 3): another weight or form is another decoder.
+    assert variant_name(config(**{"embedding.eta": 0.0})) == "DynE-TD3 (η=0)"
+    assert variant_name(config(**{"embedding.eta": 1e-4, "embedding.norm": "reference"})) == (
+        "DynE-TD3"
+    )
+    assert variant_name(config(**{"embedding.norm": "squared"})) == "DynE-TD3 (squared norm)"
+    assert path_name("DynE-TD3 (η=0.001, squared norm)") == "DynE-TD3_eta=0.001_squared-norm"
     # TD3 has no embedding: its dataset settings are not its variant; the TD3 profile is.
     paper = config("td3", **{"embedding.dataset_size": 10000, "env.td3.name": "paper_2018"})
     assert variant_name(paper) == "TD3 (TD3 2018 settings)"

@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Issue 28, after phase2.sh: HalfCheetah-v5, one factor at a time from DynE's default (3 seeds,
-# 200k steps, each decoder's geometry in its artifact), beside TD3; then the best combination by
-# the rule fixed in README.md before these runs ended (combine_factors.py: it and TD3 on the fresh
-# seeds 3-5); then Hopper-v5's matched baselines (current and paper_2018 TD3 settings, TD3 and
-# DynE-TD3, 4 seeds, 300k steps). Two lanes (lanes.sh), factors first: they decide what follows.
+# 200k steps, each decoder's geometry in its artifact), beside TD3, then a diagnosis outside the
+# rule (the decoder without its norm term, eta=0); then the best combination by the rule fixed in
+# README.md before these runs ended (combine_factors.py: it and TD3 on the fresh seeds 3-5); then
+# Hopper-v5's matched baselines (current and paper_2018 TD3 settings, TD3 and DynE-TD3, 4 seeds,
+# 300k steps). Two lanes (lanes.sh), factors first: they decide what follows.
 # The runs come from CODE28; the rule's script from TOOLS28, a frozen checkout of a main commit
 # that has it, run with venv2's packages.
 # Resumable: rerun (resume=true on the same dirs; the rule decides again from the same runs).
@@ -29,6 +30,15 @@ k2 agent=dyne_td3 embedding.k=2
 ou agent=dyne_td3 embedding.behaviour=ou
 quantile_box agent=dyne_td3 agent.latent_box=quantile
 FACTORS
+# A diagnosis added on 2026-12-18, after the rule was fixed and before its factors had all ended,
+# so not one of its candidates: the decoder without eq. 3's norm term (embedding.eta=0; its
+# decoders, trained first with train_embedding.py, give back the data's action magnitude, the
+# default's a third of it). In the factor lanes, after them; outside the halfcheetah_* glob that
+# the rule reads (an older naming would file it under DynE-TD3).
+for seed in 0 1 2; do
+  echo "dyne_td3 $OUT/diag_halfcheetah_eta0/seed$seed env=halfcheetah total_steps=200000" \
+       "seed=$seed agent=dyne_td3 embedding.eta=0"
+done >> "$factors"
 hopper=$OUT/hopper.jobs
 for profile in current paper_2018; do for agent in td3 dyne_td3; do for seed in 0 1 2 3; do
   echo "dyne_td3 $OUT/hopper_$profile/$agent/seed$seed env=hopper env/td3=$profile" \

@@ -92,8 +92,10 @@ fi
 G=$RUNS/gym28
 # The gym groups also keep the raw actions each run executed (read back from its replay rows, a
 # DynE run's decoded through its decoder) and its decoder's reach: how far from rest each acts.
+# The factor group takes phase3.sh's diagnosis runs too (diag_halfcheetah_*: not the rule's).
 group halfcheetah_factors f8fa383 --actions docs/curves/halfcheetah_factors_actions.csv \
-  --baseline TD3 --steps 25000,50000,100000,150000,200000 --anchors docs/anchors/td3_tianshou2021.csv -- "$G"/halfcheetah_*
+  --baseline TD3 --steps 25000,50000,100000,150000,200000 --anchors docs/anchors/td3_tianshou2021.csv -- \
+  "$G"/halfcheetah_* "$G"/diag_halfcheetah_*
 # Sample accounting (issue 28 item 3): the same runs against every env step they used, the
 # embedding's random steps first (400k at k = 4, 200k at k = 2): TD3's 200k end before any DynE
 # run's RL begins. Only from a committed curves file (plot.py reads it alone).

@@ -71,7 +71,7 @@ PAPER_COEFFS = {
 
 #: The embedding's defaults (DynE's, ActionEmbeddingSettings'): a run away from them says so.
 EMBEDDING_DEFAULTS = {
-    name: _defaults(ActionEmbeddingSettings)[name] for name in ("dataset_size", "k")
+    name: _defaults(ActionEmbeddingSettings)[name] for name in ("dataset_size", "k", "eta", "norm")
 }
 
 #: The env's TD3 settings that are not the task's default (``conf/env/td3/``), by their name.
@@ -84,7 +84,8 @@ def variant_name(cfg: DictConfig | Mapping[str, Any]) -> str:
     Notes, in this order: ν_d / ν_e away from Table 1's (for the maps ``iso.target`` names),
     ``iso.reduction=sum``; the embedding's dataset size and plan length k away from DynE's, its
     latent size when set (``d_z=12``), OU random behaviour (``OU data``), DynE-TD3's quantile
-    latent box (``quantile box q=0.99``); DynE-SAC's ``alpha_init`` and target away from
+    latent box (``quantile box q=0.99``), the decoder's norm weight η and form away from eq. 3's
+    reference ones (``η=0``, ``squared norm``); DynE-SAC's ``alpha_init`` and target away from
     ``conf/dyne_sac.yaml``'s; the env's TD3 profile when not its default (``env/td3=paper_2018``);
     and ``null`` (ν = 0) or ``redrawn decoder`` when ``embedding.decoder_seed`` is set. Raises
     :class:`~dyne_torchrl.config.ConfigError` for an agent, iso kind or target it cannot name.
@@ -138,6 +139,13 @@ def _embedding_notes(get) -> list[str]:
         notes.append("OU data" if defaults else f"OU data θ={theta:g} σ={sigma:g}")
     if get("agent.latent_box", "max") == "quantile":
         notes.append(f"quantile box q={float(get('agent.latent_quantile')):g}")
+    # The decoder's norm term (eq. 3) sets how large its action sequences are: a run with
+    # another weight or form acts through another decoder, so it is another variant.
+    eta = get("embedding.eta")
+    if eta is not None and float(eta) != EMBEDDING_DEFAULTS["eta"]:
+        notes.append(f"η={float(eta):g}")
+    if get("embedding.norm", EMBEDDING_DEFAULTS["norm"]) != EMBEDDING_DEFAULTS["norm"]:
+        notes.append(f"{get('embedding.norm')} norm")
     return notes
 
 
@@ -198,7 +206,13 @@ def path_name(variant: str) -> str:
     base, _, notes = variant.partition(" (")
     parts = [base, *filter(None, notes.rstrip(")").split(", "))]
     text = "_".join(part.replace(" ", "-") for part in parts)
-    for greek, latin in (("ν", "nu"), ("α", "alpha"), ("θ", "theta"), ("σ", "sigma")):
+    for greek, latin in (
+        ("ν", "nu"),
+        ("α", "alpha"),
+        ("θ", "theta"),
+        ("σ", "sigma"),
+        ("η", "eta"),
+    ):
         text = text.replace(greek, latin)
     return text
 

@@ -182,6 +182,20 @@ def test_the_factors_are_phase3s_runs_and_carry_the_names_their_runs_get():
             assert variant_name(cfg) == factor.variant
 
 
+def test_phase3s_diagnosis_is_outside_the_rule_and_named_apart_from_dyne_td3():
+    """The eta=0 runs: a directory the rule's halfcheetah_* glob misses, a variant of its own."""
+    text = (ROOT / "docs" / "experiments" / "phase3.sh").read_text()
+    job = re.search(r'"dyne_td3 \$OUT/(\S+)/seed\$seed (.*)" \\\n\s*"seed=\$seed (.*)"', text)
+    assert job is not None, "phase3.sh's diagnosis job line moved: update this test"
+    directory, overrides = job[1], [*job[2].split(), *job[3].split()]
+    assert directory == "diag_halfcheetah_eta0" and not directory.startswith("halfcheetah_")
+    with initialize_config_dir(str(ROOT / "conf"), version_base=None):
+        cfg = compose("config", overrides=overrides)
+    assert cfg.embedding.eta == 0 and cfg.total_steps == 200_000
+    assert variant_name(cfg) == "DynE-TD3 (η=0)"
+    assert variant_name(cfg) not in {factor.variant for factor in HALFCHEETAH_FACTORS}
+
+
 def test_the_latent_cap_uses_halfcheetahs_action_size():
     env = gym.make("HalfCheetah-v5")
     try:
